@@ -1,0 +1,1 @@
+//! Two-sided CUSUM change detection (Page), batch and streaming.

@@ -1,0 +1,1 @@
+//! Continuous wavelet transform with a complex Morlet wavelet, computed through the FFT.
