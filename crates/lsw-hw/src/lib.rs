@@ -1,0 +1,4 @@
+//! # lsw-hw
+//!
+//! Hardware abstraction for AuraSense: the exciter (DAC), the recorder, the robot's
+//! stop input and joint state, WAV files and the dataset format.
