@@ -1,0 +1,365 @@
+//! Errors: the generic [`Error`] trait with its [`ErrorKind`], and the concrete [`HwError`].
+//!
+//! The design follows embedded-hal: every hardware trait names its error through
+//! [`ErrorType`], and every error type implements [`Error`], whose [`Error::kind`] maps
+//! the device-specific error onto a small, stable set of [`ErrorKind`]s. Generic code
+//! (a watchdog, a recording loop) reacts to the kind only: [`ErrorKind::is_retryable`]
+//! says whether calling the same method again can succeed.
+
+use std::convert::Infallible;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use thiserror::Error as ThisError;
+
+/// What kind of failure an [`Error`] is, independent of the device that raised it.
+///
+/// The set is `#[non_exhaustive]`: match with a wildcard arm that treats unknown kinds
+/// as fatal, or ask [`ErrorKind::is_retryable`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// The consumer was too slow: the device produced samples that could not be stored
+    /// (ring buffer full) and were lost. **Retryable**: the stream goes on; the next
+    /// [`BlockInfo::dropped`](crate::BlockInfo::dropped) counts the loss.
+    Overrun,
+    /// The device itself skipped samples (an xrun in the driver, a USB hiccup).
+    /// **Retryable**, like [`ErrorKind::Overrun`].
+    Dropout,
+    /// The device went away (unplugged, stream closed by the backend). **Not
+    /// retryable**: the object must be rebuilt, and a robot should stop.
+    Disconnected,
+    /// No data arrived within the allowed time. **Retryable**; a watchdog should count
+    /// consecutive timeouts and stop the robot when they exceed its budget.
+    Timeout,
+    /// The caller passed something invalid (wrong length, non-finite sample, bad
+    /// parameter, malformed file). **Not retryable** with the same input.
+    InvalidInput,
+    /// An operating-system I/O error (file missing, disk full). **Not retryable** in
+    /// general.
+    Io,
+    /// The device or file cannot do what was asked (sample format, rate, channel count).
+    /// **Not retryable**.
+    Unsupported,
+    /// Anything else. **Not retryable**.
+    Other,
+}
+
+impl ErrorKind {
+    /// Whether calling the same operation again may succeed: true for
+    /// [`Overrun`](ErrorKind::Overrun), [`Dropout`](ErrorKind::Dropout) and
+    /// [`Timeout`](ErrorKind::Timeout); false for everything else.
+    pub fn is_retryable(self) -> bool {
+        matches!(
+            self,
+            ErrorKind::Overrun | ErrorKind::Dropout | ErrorKind::Timeout
+        )
+    }
+}
+
+impl std::fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self {
+            ErrorKind::Overrun => "overrun",
+            ErrorKind::Dropout => "dropout",
+            ErrorKind::Disconnected => "disconnected",
+            ErrorKind::Timeout => "timeout",
+            ErrorKind::InvalidInput => "invalid input",
+            ErrorKind::Io => "i/o",
+            ErrorKind::Unsupported => "unsupported",
+            ErrorKind::Other => "other",
+        };
+        f.write_str(s)
+    }
+}
+
+/// An error of a hardware trait, classified by [`kind`](Error::kind).
+pub trait Error: std::error::Error {
+    /// The generic kind of this error.
+    fn kind(&self) -> ErrorKind;
+
+    /// Shorthand for `self.kind().is_retryable()`.
+    fn is_retryable(&self) -> bool {
+        self.kind().is_retryable()
+    }
+}
+
+impl Error for Infallible {
+    fn kind(&self) -> ErrorKind {
+        match *self {}
+    }
+}
+
+impl<E: Error + ?Sized> Error for &E {
+    fn kind(&self) -> ErrorKind {
+        (**self).kind()
+    }
+}
+
+/// Names the error type of a hardware trait (as in embedded-hal).
+pub trait ErrorType {
+    /// The error every fallible method of the implementing trait returns.
+    type Error: Error;
+}
+
+impl<T: ErrorType + ?Sized> ErrorType for &mut T {
+    type Error = T::Error;
+}
+
+/// Everything that can go wrong in `lsw-hw`.
+///
+/// Every variant carries what is needed to act on it (paths, expected and actual
+/// values). [`HwError::kind`] (from [`Error`]) classifies it.
+#[derive(Debug, ThisError)]
+#[non_exhaustive]
+pub enum HwError {
+    /// An operating-system I/O error on a file (a missing file has
+    /// `source.kind() == std::io::ErrorKind::NotFound`).
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder involved.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The WAV decoder or encoder failed (malformed header, truncated data).
+    #[error("WAV file {}: {source}", path.display())]
+    Wav {
+        /// The file involved.
+        path: PathBuf,
+        /// hound's error.
+        #[source]
+        source: hound::Error,
+    },
+    /// The WAV file has another sample rate or channel count than required.
+    #[error(
+        "WAV file {}: expected {} channel(s) at {}, got {got_channels} channel(s) at {got_rate} Hz",
+        path.display(),
+        expected_channels,
+        match expected_rate { Some(r) => format!("{r} Hz"), None => "any rate".to_string() }
+    )]
+    WavFormat {
+        /// The file involved.
+        path: PathBuf,
+        /// The sample rate required, Hz (`None`: any).
+        expected_rate: Option<u32>,
+        /// The sample rate in the header, Hz.
+        got_rate: u32,
+        /// The channel count required (always 1 here).
+        expected_channels: u16,
+        /// The channel count in the header.
+        got_channels: u16,
+    },
+    /// The WAV sample encoding is not supported (only 8/16/24/32-bit integer and
+    /// 32-bit float are).
+    #[error("WAV file {}: unsupported sample format {bits}-bit {format}", path.display())]
+    WavSampleFormat {
+        /// The file involved.
+        path: PathBuf,
+        /// Bits per sample in the header.
+        bits: u16,
+        /// `"int"` or `"float"`.
+        format: &'static str,
+    },
+    /// A parameter is outside its valid range.
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+        /// The rule it breaks.
+        reason: String,
+    },
+    /// A buffer has the wrong length.
+    #[error("buffer `{name}` has length {got}, expected {expected}")]
+    LengthMismatch {
+        /// Which buffer.
+        name: &'static str,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A sample is NaN or infinite.
+    #[error("non-finite sample {value} at index {index}")]
+    NonFinite {
+        /// Index of the first non-finite sample (in the block or file).
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
+    /// Samples were lost because the consumer was too slow (ring buffer full).
+    #[error("overrun: {dropped} samples lost")]
+    Overrun {
+        /// How many samples were lost.
+        dropped: u64,
+    },
+    /// The device skipped samples (driver xrun).
+    #[error("dropout: {detail}")]
+    Dropout {
+        /// The backend's description.
+        detail: String,
+    },
+    /// The device went away.
+    #[error("device disconnected: {detail}")]
+    Disconnected {
+        /// The backend's description.
+        detail: String,
+    },
+    /// No data arrived in time.
+    #[error("timeout after {after:?}")]
+    Timeout {
+        /// How long was waited.
+        after: Duration,
+    },
+    /// The device or backend cannot do what was asked.
+    #[error("unsupported: {what}")]
+    Unsupported {
+        /// What was asked.
+        what: String,
+    },
+    /// A dataset manifest cannot be parsed.
+    #[error("manifest {}: {source}", path.display())]
+    Manifest {
+        /// The manifest file.
+        path: PathBuf,
+        /// The JSON error (with line and column).
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A dataset holds two recordings with the same id.
+    #[error("dataset: duplicate recording id `{id}`")]
+    DuplicateId {
+        /// The repeated id.
+        id: String,
+    },
+    /// A recording's metadata is inconsistent with itself or its files.
+    #[error("recording `{id}`: field `{field}`: {reason}")]
+    InvalidMeta {
+        /// The recording id.
+        id: String,
+        /// The offending field of [`RecordingMeta`](crate::dataset::RecordingMeta).
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The sample rate in the manifest differs from the WAV header.
+    #[error("recording `{id}`: manifest says {manifest_rate} Hz, WAV header of {} says {file_rate} Hz", path.display())]
+    RateMismatch {
+        /// The recording id.
+        id: String,
+        /// The WAV file.
+        path: PathBuf,
+        /// `sample_rate` in the manifest, Hz.
+        manifest_rate: u32,
+        /// The rate in the WAV header, Hz.
+        file_rate: u32,
+    },
+    /// A track CSV file is malformed.
+    #[error("track file {}: line {line}: {reason}", path.display())]
+    Track {
+        /// The CSV file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The live-audio backend reported an error that fits no other variant.
+    #[error("audio backend: {detail}")]
+    Backend {
+        /// The backend's description.
+        detail: String,
+    },
+}
+
+impl Error for HwError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            HwError::Io { .. } => ErrorKind::Io,
+            HwError::Wav { source, .. } => match source {
+                hound::Error::IoError(_) => ErrorKind::Io,
+                hound::Error::Unsupported => ErrorKind::Unsupported,
+                _ => ErrorKind::InvalidInput,
+            },
+            HwError::WavFormat { .. } | HwError::WavSampleFormat { .. } => ErrorKind::Unsupported,
+            HwError::InvalidParameter { .. }
+            | HwError::LengthMismatch { .. }
+            | HwError::NonFinite { .. }
+            | HwError::Manifest { .. }
+            | HwError::DuplicateId { .. }
+            | HwError::InvalidMeta { .. }
+            | HwError::RateMismatch { .. }
+            | HwError::Track { .. } => ErrorKind::InvalidInput,
+            HwError::Overrun { .. } => ErrorKind::Overrun,
+            HwError::Dropout { .. } => ErrorKind::Dropout,
+            HwError::Disconnected { .. } => ErrorKind::Disconnected,
+            HwError::Timeout { .. } => ErrorKind::Timeout,
+            HwError::Unsupported { .. } => ErrorKind::Unsupported,
+            HwError::Backend { .. } => ErrorKind::Other,
+        }
+    }
+}
+
+/// `Result` with [`HwError`].
+pub type Result<T, E = HwError> = std::result::Result<T, E>;
+
+impl HwError {
+    /// Shorthand for [`HwError::InvalidParameter`].
+    pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
+        HwError::InvalidParameter {
+            name,
+            value,
+            reason: reason.into(),
+        }
+    }
+
+    /// Shorthand for [`HwError::Io`].
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        HwError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// Converts a hound error on `path`: I/O errors become [`HwError::Io`], the rest
+    /// [`HwError::Wav`].
+    pub fn wav(path: impl Into<PathBuf>, source: hound::Error) -> Self {
+        match source {
+            hound::Error::IoError(e) => HwError::Io {
+                path: path.into(),
+                source: e,
+            },
+            other => HwError::Wav {
+                path: path.into(),
+                source: other,
+            },
+        }
+    }
+
+    /// The generic kind (same as [`Error::kind`], callable without importing the trait).
+    pub fn kind(&self) -> ErrorKind {
+        <Self as Error>::kind(self)
+    }
+
+    /// Whether retrying the operation may succeed (see [`ErrorKind::is_retryable`]).
+    pub fn is_retryable(&self) -> bool {
+        self.kind().is_retryable()
+    }
+}
+
+/// Returns an error naming the first non-finite sample of `x`, if any.
+///
+/// # Errors
+/// [`HwError::NonFinite`] with the index and value of the first NaN or infinity.
+pub fn check_finite(x: &[f32]) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(HwError::NonFinite {
+            index,
+            value: x[index],
+        }),
+        None => Ok(()),
+    }
+}
