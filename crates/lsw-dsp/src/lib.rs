@@ -24,6 +24,7 @@
 pub mod analytic;
 pub mod bandpass;
 pub mod cusum;
+pub mod envelope;
 pub mod error;
 pub mod scalogram;
 pub mod spectra;
