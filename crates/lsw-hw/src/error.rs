@@ -267,6 +267,30 @@ pub enum HwError {
         /// What is wrong.
         reason: String,
     },
+    /// Blocks or a stream carry another sample rate than the receiver expects.
+    #[error("sample rate mismatch: expected {expected} Hz, got {got} Hz")]
+    SampleRateMismatch {
+        /// The receiver's rate, Hz.
+        expected: u32,
+        /// The rate given, Hz.
+        got: u32,
+    },
+    /// A WAV file would exceed the 4 GiB RIFF limit.
+    #[error("WAV file {}: {samples} samples exceed the RIFF limit of {max} samples", path.display())]
+    WavTooLong {
+        /// The file involved.
+        path: PathBuf,
+        /// The number of samples that would be in the file.
+        samples: u64,
+        /// The most samples a RIFF file of this format holds.
+        max: u64,
+    },
+    /// A finite source (a replay) has nothing more to deliver.
+    #[error("end of stream: {what}")]
+    EndOfStream {
+        /// Which source ended.
+        what: &'static str,
+    },
     /// The live-audio backend reported an error that fits no other variant.
     #[error("audio backend: {detail}")]
     Backend {
@@ -293,6 +317,10 @@ impl Error for HwError {
             | HwError::InvalidMeta { .. }
             | HwError::RateMismatch { .. }
             | HwError::Track { .. } => ErrorKind::InvalidInput,
+            HwError::SampleRateMismatch { .. } | HwError::WavTooLong { .. } => {
+                ErrorKind::Unsupported
+            }
+            HwError::EndOfStream { .. } => ErrorKind::Disconnected,
             HwError::Overrun { .. } => ErrorKind::Overrun,
             HwError::Dropout { .. } => ErrorKind::Dropout,
             HwError::Disconnected { .. } => ErrorKind::Disconnected,

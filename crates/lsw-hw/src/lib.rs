@@ -2,8 +2,62 @@
 //!
 //! Hardware abstraction for AuraSense: the exciter (DAC), the recorder, the robot's
 //! stop input and joint state, WAV files and the dataset format.
+//!
+//! - Traits ([`traits`]): [`Exciter`], [`Recorder`] (with [`BlockInfo`]),
+//!   [`BlockSink`], [`StopSink`], [`JointStateSource`]; small, blocking, fallible,
+//!   with blanket `&mut T` impls, errors named by [`ErrorType`] and classified by
+//!   [`ErrorKind`] (see [`error`] for retry semantics).
+//! - Implementations: files ([`WavRecorder`], [`WavSink`], [`WavExciter`], all
+//!   interruption-safe writers), memory ([`MemoryRecorder`], [`MemoryExciter`],
+//!   [`MemorySink`]), stop sinks ([`StopLog`], [`StopFlag`], [`LineStopSink`]), joints
+//!   ([`StaticJoints`], [`JointReplay`]) and, behind the off-by-default `live-audio`
+//!   feature, a sound card through cpal (`live::LiveRecorder`).
+//! - Generators ([`generator`]): [`ToneSource`], [`ChirpSource`].
+//! - Drivers ([`driver`]): [`record`], [`play`], [`StopLatch`].
+//! - Datasets ([`dataset`]): a folder with `manifest.json` and mono WAVs.
+//!
+//! Samples are `f32` in `[-1, 1)` (converter full scale), rates in Hz, times as
+//! [`std::time::Duration`] from the start of the stream.
+//!
+//! ```
+//! use lsw_hw::{play, record, MemoryExciter, MemoryRecorder, MemorySink, GapPolicy,
+//!              RecordOptions, ToneConfig, ToneSource};
+//! // drive: 0.1 s of the 19 kHz carrier into a DAC
+//! let mut dac = MemoryExciter::new(96_000)?;
+//! play(&mut dac, ToneSource::new(&ToneConfig::default())?, 9_600, &mut [0.0; 960])?;
+//! // receive: play it back as a recorder and copy it into a sink
+//! let recorder = MemoryRecorder::new(dac.into_samples(), 96_000, 960)?;
+//! let mut sink = MemorySink::new(96_000, GapPolicy::ZeroFill)?;
+//! let stats = record(recorder, &mut sink, &mut [0.0; 960], &RecordOptions::default())?;
+//! assert_eq!((stats.blocks, stats.samples), (10, 9_600));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
+pub mod dataset;
+pub mod driver;
 pub mod error;
+pub mod generator;
+pub mod joints;
+#[cfg(feature = "live-audio")]
+pub mod live;
+pub mod memory;
+pub mod stop;
+pub mod traits;
 pub mod wav;
+mod wav_stream;
 
+pub use dataset::{ArmMotion, Dataset, DatasetWriter, Manifest, RecordingMeta, TrackPoint};
+pub use driver::{play, read_to_end, record, DriverError, RecordEnd, RecordOptions, RecordStats};
 pub use error::{Error, ErrorKind, ErrorType, HwError, Result};
+pub use generator::{
+    ChirpConfig, ChirpSource, Generator, SweepEnd, SweepLaw, ToneConfig, ToneSource, CARRIER_HZ,
+    SAMPLE_RATE_HZ,
+};
+pub use joints::{JointReplay, StaticJoints};
+pub use memory::{Fault, MemoryExciter, MemoryRecorder, MemorySink};
+pub use stop::{LineStopSink, StopEvent, StopFlag, StopLatch, StopLog};
+pub use traits::{
+    BlockInfo, BlockSink, Exciter, GapPolicy, JointStateSource, Recorder, StopKind, StopReason,
+    StopSink,
+};
+pub use wav_stream::{Durability, WavExciter, WavRecorder, WavSink, WavSinkConfig};

@@ -180,3 +180,7 @@ fn decode_all<R: Read>(path: &Path, mut reader: hound::WavReader<R>) -> Result<V
     out.truncate(n);
     Ok(out)
 }
+
+pub use crate::wav_stream::{
+    partial_path, recover_partial, repair, RepairReport, MAX_WAV_SAMPLES,
+};
