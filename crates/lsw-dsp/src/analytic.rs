@@ -309,10 +309,17 @@ pub struct StreamingAnalytic {
     config: StreamingAnalyticConfig,
     /// Taps `g_k` for odd `k = 1, 3, …` (`h[±k] = ±g_k`).
     taps: Vec<f32>,
-    /// History, written twice so the window is contiguous; length `2W`, `W = 2M+1`.
+    /// Dense coefficients over the window (oldest first): `g_k` at `M−k`, `−g_k` at
+    /// `M+k`, zero elsewhere, padded with zeros to a multiple of [`LANES`].
+    dense: Vec<f32>,
+    /// History, written twice so the window is contiguous; length `W + padded`,
+    /// `W = 2M+1`.
     hist: Vec<f32>,
     pos: usize,
 }
+
+/// Accumulator lanes of the FIR dot product (fixed summation order, vectorisable).
+const LANES: usize = 8;
 
 impl StreamingAnalytic {
     /// Designs the transformer.
@@ -323,7 +330,7 @@ impl StreamingAnalytic {
         config.validate()?;
         let m = config.half_len;
         let i0b = bessel_i0(config.kaiser_beta);
-        let taps = (1..=m)
+        let taps: Vec<f32> = (1..=m)
             .step_by(2)
             .map(|k| {
                 let r = k as f64 / m as f64;
@@ -332,10 +339,18 @@ impl StreamingAnalytic {
             })
             .collect();
         let w = 2 * m + 1;
+        let padded = w.div_ceil(LANES) * LANES;
+        let mut dense = vec![0.0f32; padded];
+        for (i, g) in taps.iter().enumerate() {
+            let k = 2 * i + 1;
+            dense[m - k] = *g;
+            dense[m + k] = -*g;
+        }
         Ok(Self {
             config: config.clone(),
             taps,
-            hist: vec![0.0; 2 * w],
+            dense,
+            hist: vec![0.0; w + padded],
             pos: 0,
         })
     }
@@ -371,20 +386,21 @@ impl StreamingAnalytic {
         check_finite(input)?;
         let m = self.config.half_len;
         let w = 2 * m + 1;
+        let padded = self.dense.len();
         for (x, o) in input.iter().zip(output.iter_mut()) {
             self.hist[self.pos] = *x;
             self.hist[self.pos + w] = *x;
-            let win = &self.hist[self.pos + 1..self.pos + 1 + w];
-            let (past, rest) = win.split_at(m);
-            let centre = rest[0];
-            let future = &rest[1..];
-            // past[m-k] = x[n-M-k], future[k-1] = x[n-M+k]
-            let mut acc = 0.0f32;
-            for (i, g) in self.taps.iter().enumerate() {
-                let k = 2 * i + 1;
-                acc += g * (past[m - k] - future[k - 1]);
+            // window: x[n-2M] .. x[n] (then zero-weighted padding)
+            let win = &self.hist[self.pos + 1..self.pos + 1 + padded];
+            let mut acc = [0.0f32; LANES];
+            for (c, v) in self.dense.chunks_exact(LANES).zip(win.chunks_exact(LANES)) {
+                for l in 0..LANES {
+                    acc[l] += c[l] * v[l];
+                }
             }
-            *o = Complex32::new(centre, acc);
+            let im =
+                ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+            *o = Complex32::new(win[m], im);
             self.pos += 1;
             if self.pos == w {
                 self.pos = 0;
@@ -473,7 +489,8 @@ impl PhaseUnwrapper {
                 *o = self.value;
                 continue;
             }
-            let a = f64::from(c.im).atan2(f64::from(c.re)) - reference;
+            // f32 atan2 (error ~1e-7 rad) is several times faster than f64
+            let a = f64::from(c.im.atan2(c.re)) - reference;
             let wrapped = a - TAU * ((a + PI) / TAU).floor();
             if self.started {
                 let mut d = wrapped - self.prev_wrapped;

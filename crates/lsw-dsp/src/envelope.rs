@@ -26,6 +26,13 @@ use crate::bandpass::{Bandpass, BandpassConfig, DEFAULT_BANDWIDTH_HZ, DEFAULT_OR
 use crate::error::{check_finite, check_len, DspError, Result};
 use crate::{PAPER_BLOCK_LEN, PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE};
 
+/// `|z|` through `f64` (no overflow for any finite `f32` parts, fast `sqrt`).
+#[inline]
+fn magnitude_of(z: Complex32) -> f32 {
+    let (re, im) = (f64::from(z.re), f64::from(z.im));
+    (re * re + im * im).sqrt() as f32
+}
+
 /// Internal chunk size of [`EnvelopeExtractor::process`] (scratch buffers, no allocation).
 const CHUNK: usize = 1024;
 
@@ -250,7 +257,7 @@ impl EnvelopeExtractor {
             // must not advance the phase reference.
             let skip = latency.saturating_sub(self.emitted).min(n as u64) as usize;
             for (zz, (ee, pp)) in z[..skip].iter().zip(e.iter_mut().zip(p.iter_mut())) {
-                *ee = zz.norm();
+                *ee = magnitude_of(*zz);
                 *pp = 0.0;
             }
             let ph = &mut self.ph[skip..n];
@@ -260,7 +267,7 @@ impl EnvelopeExtractor {
                 .zip(ph.iter())
                 .zip(e[skip..].iter_mut().zip(p[skip..].iter_mut()))
             {
-                *ee = zz.re.hypot(zz.im);
+                *ee = magnitude_of(*zz);
                 *pp = *v as f32;
             }
             self.emitted += n as u64;

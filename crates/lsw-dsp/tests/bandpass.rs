@@ -117,6 +117,16 @@ fn default_design_gain_and_rejection() {
     assert!((bp.gain_db(18_000.0) + 3.0103).abs() < 1e-3);
     assert!((bp.gain_db(20_000.0) + 3.0103).abs() < 1e-3);
     let gd = bp.carrier_group_delay_samples();
+    eprintln!(
+        "default band-pass: {:.6} dB at 19 kHz, {:.2} dB at 15 kHz, {:.2} dB at 30 kHz, \
+         group delay {gd:.3} samples = {:.4} ms, gd at 18.95/19.05 kHz {:.3}/{:.3}",
+        bp.gain_db(19_000.0),
+        bp.gain_db(15_000.0),
+        bp.gain_db(30_000.0),
+        bp.carrier_group_delay_seconds() * 1e3,
+        bp.group_delay_samples(18_950.0),
+        bp.group_delay_samples(19_050.0),
+    );
     assert!((gd / 96_000.0 - bp.carrier_group_delay_seconds()).abs() < 1e-15);
     assert!(gd > 30.0 && gd < 50.0, "{gd}");
 }
