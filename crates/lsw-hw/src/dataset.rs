@@ -217,7 +217,13 @@ impl RecordingMeta {
         if self.scenario.is_empty() {
             return Err(meta_err(id, "scenario", "is empty"));
         }
-        check_opt(id, "impact_time_s", self.impact_time_s, |x| x >= 0.0, "must be >= 0 s")?;
+        check_opt(
+            id,
+            "impact_time_s",
+            self.impact_time_s,
+            |x| x >= 0.0,
+            "must be >= 0 s",
+        )?;
         check_opt(
             id,
             "approach_angle_deg",
@@ -225,8 +231,20 @@ impl RecordingMeta {
             |x| (-180.0..=180.0).contains(&x),
             "must be within -180..=180 degrees",
         )?;
-        check_opt(id, "position_m", self.position_m, |x| x >= 0.0, "must be >= 0 m")?;
-        check_opt(id, "speed_m_s", self.speed_m_s, |x| x >= 0.0, "must be >= 0 m/s")?;
+        check_opt(
+            id,
+            "position_m",
+            self.position_m,
+            |x| x >= 0.0,
+            "must be >= 0 m",
+        )?;
+        check_opt(
+            id,
+            "speed_m_s",
+            self.speed_m_s,
+            |x| x >= 0.0,
+            "must be >= 0 m/s",
+        )?;
         Ok(())
     }
 }
@@ -284,7 +302,10 @@ fn parse_track(path: &Path, text: &str) -> Result<Vec<TrackPoint>> {
             if p.time_s <= prev.time_s {
                 return Err(terr(
                     n,
-                    format!("time_s {} does not increase (previous {})", p.time_s, prev.time_s),
+                    format!(
+                        "time_s {} does not increase (previous {})",
+                        p.time_s, prev.time_s
+                    ),
                 ));
             }
         }
@@ -507,7 +528,11 @@ impl DatasetWriter {
             return Err(HwError::DuplicateId { id: meta.id });
         }
         if meta.track_file.is_some() && track.is_none() {
-            return Err(meta_err(&meta.id, "track_file", "is set but no track was given"));
+            return Err(meta_err(
+                &meta.id,
+                "track_file",
+                "is set but no track was given",
+            ));
         }
         let duration = samples.len() as f64 / f64::from(meta.sample_rate);
         if let Some(t) = meta.impact_time_s {

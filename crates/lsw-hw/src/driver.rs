@@ -218,7 +218,9 @@ pub fn play<E: Exciter, G: Generator>(
     }
     let mut left = n_samples;
     while left > 0 {
-        let n = usize::try_from(left).unwrap_or(usize::MAX).min(scratch.len());
+        let n = usize::try_from(left)
+            .unwrap_or(usize::MAX)
+            .min(scratch.len());
         generator.fill(&mut scratch[..n]);
         exciter.write(&scratch[..n]).map_err(DriverError::Sink)?;
         left -= n as u64;

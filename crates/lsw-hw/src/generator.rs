@@ -106,7 +106,11 @@ impl ToneConfig {
         check_freq("frequency_hz", self.frequency_hz, self.sample_rate)?;
         check_amplitude(self.amplitude)?;
         if !self.phase_rad.is_finite() {
-            return Err(HwError::invalid("phase_rad", self.phase_rad, "must be finite"));
+            return Err(HwError::invalid(
+                "phase_rad",
+                self.phase_rad,
+                "must be finite",
+            ));
         }
         Ok(())
     }

@@ -144,7 +144,9 @@ impl Recorder for MemoryRecorder {
             }
             match fault {
                 Fault::Drop(n) => {
-                    let n = usize::try_from(n).unwrap_or(usize::MAX).min(self.remaining());
+                    let n = usize::try_from(n)
+                        .unwrap_or(usize::MAX)
+                        .min(self.remaining());
                     self.pos += n;
                     self.pending_dropped += n as u64;
                 }

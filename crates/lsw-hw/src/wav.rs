@@ -9,6 +9,24 @@
 //!
 //! For streaming (block by block, interruption-safe) use
 //! [`WavRecorder`](crate::WavRecorder) and [`WavSink`](crate::WavSink).
+//!
+//! # Surviving interruption
+//!
+//! A WAV header holds the data length, which is only known at the end; hound patches it
+//! on `finalize`, so a killed writer leaves a header that claims less data than the file
+//! holds. The writers here therefore:
+//!
+//! 1. write to `NAME.partial` (see [`partial_path`]) and rename it to `NAME` only in
+//!    `finish`, so a complete `NAME` is always a finished recording;
+//! 2. hand every block to the operating system in one `write` call (no user-space
+//!    buffer), so a block whose write returned `Ok` survives the process being killed;
+//! 3. patch the header every [`WavSinkConfig::header_interval_s`](crate::WavSinkConfig::header_interval_s) seconds of audio, so
+//!    even an unrepaired `.partial` reads back up to the last patch; with
+//!    [`Durability::PowerLoss`](crate::Durability::PowerLoss) they also `fsync` then;
+//! 4. patch the header when dropped without `finish` (leaving the `.partial`).
+//!
+//! [`repair`] makes the header of a killed recording match its data (truncating a torn
+//! last sample) and [`recover_partial`] repairs `NAME.partial` and renames it to `NAME`.
 
 use std::io::Read;
 use std::path::Path;
@@ -181,6 +199,4 @@ fn decode_all<R: Read>(path: &Path, mut reader: hound::WavReader<R>) -> Result<V
     Ok(out)
 }
 
-pub use crate::wav_stream::{
-    partial_path, recover_partial, repair, RepairReport, MAX_WAV_SAMPLES,
-};
+pub use crate::wav_stream::{partial_path, recover_partial, repair, RepairReport, MAX_WAV_SAMPLES};

@@ -1,24 +1,5 @@
-//! Streaming WAV I/O: [`WavRecorder`] reads a file as a [`Recorder`] stream;
-//! [`WavSink`] and [`WavExciter`] write 32-bit float mono files block by block, so
-//! that a recording survives an interruption.
-//!
-//! # Surviving interruption
-//!
-//! A WAV header holds the data length, which is only known at the end; hound patches it
-//! on `finalize`, so a killed writer leaves a header that claims less data than the file
-//! holds. The writers here therefore:
-//!
-//! 1. write to `NAME.partial` (see [`partial_path`]) and rename it to `NAME` only in
-//!    `finish`, so a complete `NAME` is always a finished recording;
-//! 2. hand every block to the operating system in one `write` call (no user-space
-//!    buffer), so a block whose write returned `Ok` survives the process being killed;
-//! 3. patch the header every [`WavSinkConfig::header_interval_s`] seconds of audio, so
-//!    even an unrepaired `.partial` reads back up to the last patch; with
-//!    [`Durability::PowerLoss`] they also `fsync` then;
-//! 4. patch the header when dropped without `finish` (leaving the `.partial`).
-//!
-//! [`repair`] makes the header of a killed recording match its data (truncating a torn
-//! last sample) and [`recover_partial`] repairs `NAME.partial` and renames it to `NAME`.
+//! Streaming WAV I/O (re-exported from the crate root and [`crate::wav`]); see the
+//! [`crate::wav`] module docs for how the writers survive interruption.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -142,7 +123,8 @@ impl PartialWav {
         let mut file = File::create(&partial).map_err(|e| HwError::io(&partial, e))?;
         file.write_all(&header(sample_rate, 0))
             .map_err(|e| HwError::io(&partial, e))?;
-        let header_interval = ((cfg.header_interval_s * f64::from(sample_rate)).ceil() as u64).max(1);
+        let header_interval =
+            ((cfg.header_interval_s * f64::from(sample_rate)).ceil() as u64).max(1);
         Ok(PartialWav {
             file,
             partial,
@@ -241,7 +223,7 @@ impl Drop for PartialWav {
 }
 
 /// A [`BlockSink`] that records blocks to a mono 32-bit float WAV file and survives
-/// interruption (see the [module docs](self)).
+/// interruption (see the [`wav`](crate::wav) module docs).
 ///
 /// ```
 /// use lsw_hw::{wav, BlockInfo, BlockSink, WavSink};
@@ -278,7 +260,11 @@ impl WavSink {
     ///
     /// # Errors
     /// As [`WavSink::create`], and [`WavSinkConfig::validate`]'s.
-    pub fn with_config(path: impl AsRef<Path>, sample_rate: u32, cfg: &WavSinkConfig) -> Result<Self> {
+    pub fn with_config(
+        path: impl AsRef<Path>,
+        sample_rate: u32,
+        cfg: &WavSinkConfig,
+    ) -> Result<Self> {
         Ok(WavSink {
             inner: PartialWav::create(path.as_ref(), sample_rate, cfg)?,
             gap_policy: cfg.gap_policy,

@@ -304,7 +304,8 @@ fn bad_json_and_unknown_fields() {
 
 #[test]
 fn field_validation() {
-    let cases: Vec<(&'static str, Box<dyn Fn(&mut RecordingMeta)>)> = vec![
+    type Edit = Box<dyn Fn(&mut RecordingMeta)>;
+    let cases: Vec<(&'static str, Edit)> = vec![
         ("id", Box::new(|m| m.id = "a/b".into())),
         ("id", Box::new(|m| m.id.clear())),
         ("file", Box::new(|m| m.file = "../outside.wav".into())),

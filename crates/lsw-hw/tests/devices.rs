@@ -408,17 +408,15 @@ proptest! {
         let mut buf = vec![0.0f32; 800];
         let mut got = Vec::new();
         let mut next = 0u64;
-        let mut seq = 0u64;
-        for &s in sizes.iter().cycle() {
+        for (seq, &s) in sizes.iter().cycle().enumerate() {
             let info = rec.read(&mut buf[..s]).unwrap();
             prop_assert_eq!(info.first_sample, next);
-            prop_assert_eq!(info.sequence, seq);
+            prop_assert_eq!(info.sequence, seq as u64);
             prop_assert_eq!(info.timestamp, BlockInfo::clock_time(next, 48_000));
             if info.is_end() { break; }
             prop_assert!(info.len <= block.min(s));
             got.extend_from_slice(&buf[..info.len]);
             next = info.end_sample();
-            seq += 1;
         }
         prop_assert_eq!(got, x);
     }

@@ -136,13 +136,12 @@ fn chirps_match_closed_form_and_their_frequency_is_the_phase_derivative() {
         let n = 96_000;
         let x = run(&mut c, n + 100);
         let fs = 96_000.0;
-        for i in 0..n {
+        for (i, &xi) in x.iter().enumerate().take(n) {
             let t = i as f64 / fs;
             let want = 0.9 * (TAU * sweep_phase(law, f0, f1, big_t, t)).sin();
             assert!(
-                (f64::from(x[i]) - want).abs() < 2e-5,
-                "{law:?} {f0}->{f1} sample {i}: {} vs {want}",
-                x[i]
+                (f64::from(xi) - want).abs() < 2e-5,
+                "{law:?} {f0}->{f1} sample {i}: {xi} vs {want}"
             );
             // frequency_at is dφ/dt of the closed form (central difference)
             if i > 0 {

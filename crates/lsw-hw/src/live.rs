@@ -1,0 +1,486 @@
+//! Live recording from a sound card through cpal (feature `live-audio`, off by
+//! default).
+//!
+//! Building needs ALSA's development files on Linux: on Debian/Ubuntu
+//! `apt-get install libasound2-dev pkg-config`.
+//!
+//! # How it works
+//!
+//! [`LiveRecorder::open`] picks an input config explicitly: 32-bit float at
+//! [`LiveConfig::sample_rate`] (96 kHz by default; cpal's default config would often
+//! be 48 kHz) with a fixed buffer of [`LiveConfig::buffer_frames`] frames. The audio
+//! callback copies the selected channel into a wait-free SPSC ring buffer (rtrb) in
+//! one chunk: no allocation, no lock, no logging. [`Recorder::read`] drains the ring.
+//!
+//! Losses are counted, not hidden, and arrive in [`BlockInfo::dropped`]:
+//! - **overrun**: the ring was full (the reader was too slow); the callback counts the
+//!   samples it could not store;
+//! - **dropout**: the driver skipped frames (an xrun); the callback detects the gap
+//!   from the capture timestamps (the time between two callbacks exceeds the frames
+//!   delivered by more than half a callback). xrun reports of the backend are counted
+//!   in [`LiveRecorder::xruns`].
+//!
+//! Losses are attributed to the next block read, so their position is exact to within
+//! the samples waiting in the ring at the time. A device that goes away makes `read`
+//! fail with [`HwError::Disconnected`]; a `read` that gets no full buffer within
+//! [`LiveConfig::read_timeout_s`] fails with [`HwError::Timeout`] (retryable: the
+//! samples stay in the ring). Timestamps are on the sample clock
+//! (`first_sample / sample_rate`, dropped samples counted).
+//!
+//! Many USB recorders offer only packed 24-bit (`S24_3LE`) through ALSA's `hw:`
+//! devices; choose the `plughw:` device (by name or id in [`LiveConfig::device`]) so
+//! ALSA converts to float.
+//!
+//! ```no_run
+//! use lsw_hw::live::{LiveConfig, LiveRecorder};
+//! use lsw_hw::{record, RecordOptions, WavSink};
+//! let mut rec = LiveRecorder::open(&LiveConfig::default())?; // 96 kHz, default input
+//! let sink = WavSink::create("take.wav", 96_000)?;
+//! let opts = RecordOptions { duration: Some(std::time::Duration::from_secs(10)), ..Default::default() };
+//! let mut sink = sink;
+//! let stats = record(&mut rec, &mut sink, &mut vec![0.0; 960], &opts)?;
+//! println!("{} samples, {} dropped, {} xruns", stats.samples, stats.dropped, rec.xruns());
+//! sink.finish()?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ErrorType, HwError, Result};
+use crate::traits::{BlockInfo, Recorder};
+
+/// Settings of a [`LiveRecorder`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LiveConfig {
+    /// Input device: `None` for the default; otherwise a device id as cpal prints it
+    /// (e.g. `alsa:plughw:CARD=F8n,DEV=0`) or a case-insensitive substring of the
+    /// device name.
+    pub device: Option<String>,
+    /// Sample rate, Hz. Default: the paper's 96 kHz.
+    pub sample_rate: u32,
+    /// Which input channel to record (0-based) of an interleaved multi-channel device.
+    pub channel: u16,
+    /// Fixed device buffer, frames (clamped into the device's range). Default 960
+    /// (10 ms at 96 kHz).
+    pub buffer_frames: u32,
+    /// Ring buffer between callback and reader, s of audio (> 0). Default 1.
+    pub ring_s: f64,
+    /// Longest wait for a full buffer in `read`, s (> 0). Default 1.
+    pub read_timeout_s: f64,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        LiveConfig {
+            device: None,
+            sample_rate: crate::generator::SAMPLE_RATE_HZ,
+            channel: 0,
+            buffer_frames: 960,
+            ring_s: 1.0,
+            read_timeout_s: 1.0,
+        }
+    }
+}
+
+impl LiveConfig {
+    /// Checks the fields.
+    ///
+    /// # Errors
+    /// [`HwError::InvalidParameter`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
+        crate::wav::check_rate(self.sample_rate)?;
+        if self.buffer_frames == 0 {
+            return Err(HwError::invalid("buffer_frames", 0.0, "must be at least 1"));
+        }
+        for (name, v) in [
+            ("ring_s", self.ring_s),
+            ("read_timeout_s", self.read_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(HwError::invalid(
+                    name,
+                    v,
+                    "must be a positive number of seconds",
+                ));
+            }
+        }
+        let ring = self.ring_s * f64::from(self.sample_rate);
+        if ring < f64::from(self.buffer_frames) * 2.0 {
+            return Err(HwError::invalid(
+                "ring_s",
+                self.ring_s,
+                "the ring must hold at least two device buffers",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Detects frames the driver skipped from the capture timestamps of consecutive
+/// callbacks.
+#[derive(Debug, Clone, Default)]
+struct GapDetector {
+    /// Capture time of the previous callback, ns, and its frame count.
+    prev: Option<(u128, u64)>,
+}
+
+impl GapDetector {
+    /// Returns the frames missing before a callback captured at `capture_ns` with
+    /// `frames` frames.
+    fn gap(&mut self, capture_ns: u128, frames: u64, sample_rate: u32) -> u64 {
+        let gap = match self.prev {
+            Some((t, n)) if capture_ns > t => {
+                let elapsed = (capture_ns - t) as f64 * 1e-9;
+                let expected = n as f64;
+                let got = elapsed * f64::from(sample_rate);
+                let missing = got - expected;
+                if missing > (expected / 2.0).max(32.0) {
+                    missing.round() as u64
+                } else {
+                    0
+                }
+            }
+            _ => 0,
+        };
+        self.prev = Some((capture_ns, frames));
+        gap
+    }
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    overrun: AtomicU64,
+    gap: AtomicU64,
+    xruns: AtomicU64,
+    disconnected: AtomicBool,
+}
+
+fn backend(e: &cpal::Error) -> HwError {
+    match e.kind() {
+        cpal::ErrorKind::DeviceNotAvailable
+        | cpal::ErrorKind::HostUnavailable
+        | cpal::ErrorKind::StreamInvalidated => HwError::Disconnected {
+            detail: e.to_string(),
+        },
+        cpal::ErrorKind::UnsupportedConfig | cpal::ErrorKind::UnsupportedOperation => {
+            HwError::Unsupported {
+                what: e.to_string(),
+            }
+        }
+        _ => HwError::Backend {
+            detail: e.to_string(),
+        },
+    }
+}
+
+/// The names of the input devices of the default host.
+///
+/// # Errors
+/// [`HwError::Disconnected`] if the host is unavailable, [`HwError::Backend`].
+pub fn input_devices() -> Result<Vec<String>> {
+    let host = cpal::default_host();
+    let devices = host.input_devices().map_err(|e| backend(&e))?;
+    Ok(devices
+        .map(|d| {
+            let name = d
+                .description()
+                .map(|x| x.name().to_string())
+                .unwrap_or_else(|_| "?".into());
+            match d.id() {
+                Ok(id) => format!("{id} ({name})"),
+                Err(_) => name,
+            }
+        })
+        .collect())
+}
+
+fn find_device(host: &cpal::Host, wanted: Option<&str>) -> Result<cpal::Device> {
+    let Some(wanted) = wanted else {
+        return host.default_input_device().ok_or(HwError::Disconnected {
+            detail: "no default input device".into(),
+        });
+    };
+    if let Ok(id) = wanted.parse::<cpal::DeviceId>() {
+        if let Some(d) = host.device_by_id(&id) {
+            return Ok(d);
+        }
+    }
+    let lower = wanted.to_lowercase();
+    let devices = host.input_devices().map_err(|e| backend(&e))?;
+    for d in devices {
+        let name = d
+            .description()
+            .map(|x| x.name().to_lowercase())
+            .unwrap_or_default();
+        let id = d
+            .id()
+            .map(|i| i.to_string().to_lowercase())
+            .unwrap_or_default();
+        if name.contains(&lower) || id.contains(&lower) {
+            return Ok(d);
+        }
+    }
+    Err(HwError::Disconnected {
+        detail: format!("no input device matches `{wanted}`"),
+    })
+}
+
+/// A [`Recorder`] on a live sound-card input (see the [module docs](self)).
+pub struct LiveRecorder {
+    stream: cpal::Stream,
+    consumer: rtrb::Consumer<f32>,
+    shared: Arc<Shared>,
+    sample_rate: u32,
+    timeout: Duration,
+    clock: u64,
+    sequence: u64,
+    device_name: String,
+    channels: u16,
+}
+
+impl std::fmt::Debug for LiveRecorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveRecorder")
+            .field("device", &self.device_name)
+            .field("sample_rate", &self.sample_rate)
+            .field("channels", &self.channels)
+            .field("clock", &self.clock)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LiveRecorder {
+    /// Opens the input device, picks a 32-bit float config at `cfg.sample_rate` with
+    /// the fewest channels that include `cfg.channel`, and starts the stream.
+    ///
+    /// # Errors
+    /// [`LiveConfig::validate`]'s; [`HwError::Disconnected`] if there is no such
+    /// device; [`HwError::Unsupported`] (listing what the device offers) if it has no
+    /// float config at that rate; [`HwError::Backend`] for other backend failures.
+    pub fn open(cfg: &LiveConfig) -> Result<Self> {
+        cfg.validate()?;
+        let host = cpal::default_host();
+        let device = find_device(&host, cfg.device.as_deref())?;
+        let device_name = device
+            .description()
+            .map(|d| d.name().to_string())
+            .unwrap_or_else(|_| "?".into());
+        let ranges: Vec<cpal::SupportedStreamConfigRange> = device
+            .supported_input_configs()
+            .map_err(|e| backend(&e))?
+            .collect();
+        let chosen = ranges
+            .iter()
+            .filter(|r| {
+                r.sample_format() == cpal::SampleFormat::F32
+                    && r.channels() > cfg.channel
+                    && (r.min_sample_rate()..=r.max_sample_rate()).contains(&cfg.sample_rate)
+            })
+            .min_by_key(|r| r.channels())
+            .ok_or_else(|| HwError::Unsupported {
+                what: format!(
+                    "device `{device_name}` has no f32 input at {} Hz with channel {}; it offers: {}",
+                    cfg.sample_rate,
+                    cfg.channel,
+                    ranges
+                        .iter()
+                        .map(|r| format!(
+                            "{:?} {}ch {}-{} Hz",
+                            r.sample_format(),
+                            r.channels(),
+                            r.min_sample_rate(),
+                            r.max_sample_rate()
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            })?;
+        let buffer = match *chosen.buffer_size() {
+            cpal::SupportedBufferSize::Range { min, max } => {
+                cpal::BufferSize::Fixed(cfg.buffer_frames.clamp(min, max))
+            }
+            cpal::SupportedBufferSize::Unknown => cpal::BufferSize::Fixed(cfg.buffer_frames),
+        };
+        let channels = chosen.channels();
+        let config = cpal::StreamConfig {
+            channels,
+            sample_rate: cfg.sample_rate,
+            buffer_size: buffer,
+        };
+        let ring = (cfg.ring_s * f64::from(cfg.sample_rate)).ceil() as usize;
+        let (mut producer, consumer) = rtrb::RingBuffer::<f32>::new(ring);
+        let shared = Arc::new(Shared::default());
+        let (cb_shared, err_shared) = (Arc::clone(&shared), Arc::clone(&shared));
+        let ch = usize::from(cfg.channel);
+        let nch = usize::from(channels);
+        let rate = cfg.sample_rate;
+        let mut gaps = GapDetector::default();
+        let data_cb = move |data: &[f32], info: &cpal::InputCallbackInfo| {
+            let frames = data.len() / nch;
+            let capture = info.timestamp().capture.as_nanos();
+            let gap = gaps.gap(capture, frames as u64, rate);
+            if gap > 0 {
+                cb_shared.gap.fetch_add(gap, Ordering::Relaxed);
+            }
+            let n = frames.min(producer.slots());
+            if let Ok(chunk) = producer.write_chunk_uninit(n) {
+                chunk.fill_from_iter(data.iter().skip(ch).step_by(nch).copied());
+            }
+            if n < frames {
+                cb_shared
+                    .overrun
+                    .fetch_add((frames - n) as u64, Ordering::Relaxed);
+            }
+        };
+        let err_cb = move |e: cpal::Error| match e.kind() {
+            cpal::ErrorKind::Xrun => {
+                err_shared.xruns.fetch_add(1, Ordering::Relaxed);
+            }
+            cpal::ErrorKind::DeviceNotAvailable
+            | cpal::ErrorKind::HostUnavailable
+            | cpal::ErrorKind::StreamInvalidated => {
+                err_shared.disconnected.store(true, Ordering::Release);
+            }
+            _ => {}
+        };
+        let stream = device
+            .build_input_stream::<f32, _, _>(config, data_cb, err_cb, None)
+            .map_err(|e| backend(&e))?;
+        stream.play().map_err(|e| backend(&e))?;
+        Ok(LiveRecorder {
+            stream,
+            consumer,
+            shared,
+            sample_rate: cfg.sample_rate,
+            timeout: Duration::from_secs_f64(cfg.read_timeout_s),
+            clock: 0,
+            sequence: 0,
+            device_name,
+            channels,
+        })
+    }
+
+    /// The device's name.
+    pub fn device_name(&self) -> &str {
+        &self.device_name
+    }
+
+    /// The channel count of the stream opened (one of them is recorded).
+    pub fn channels(&self) -> u16 {
+        self.channels
+    }
+
+    /// xrun reports of the backend so far.
+    pub fn xruns(&self) -> u64 {
+        self.shared.xruns.load(Ordering::Relaxed)
+    }
+
+    /// Pauses the device stream (samples stop arriving; `read` times out).
+    ///
+    /// # Errors
+    /// [`HwError::Backend`] and others mapped from cpal.
+    pub fn pause(&self) -> Result<()> {
+        self.stream.pause().map_err(|e| backend(&e))
+    }
+
+    /// Resumes a paused stream.
+    ///
+    /// # Errors
+    /// As [`LiveRecorder::pause`].
+    pub fn resume(&self) -> Result<()> {
+        self.stream.play().map_err(|e| backend(&e))
+    }
+}
+
+impl ErrorType for LiveRecorder {
+    type Error = HwError;
+}
+
+impl Recorder for LiveRecorder {
+    fn sample_rate(&self) -> u32 {
+        self.sample_rate
+    }
+
+    /// Waits until `buf` can be filled completely, then drains the ring into it.
+    fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo> {
+        let start = Instant::now();
+        loop {
+            if self.shared.disconnected.load(Ordering::Acquire) {
+                return Err(HwError::Disconnected {
+                    detail: format!("input device `{}` went away", self.device_name),
+                });
+            }
+            let avail = self.consumer.slots();
+            if avail >= buf.len() {
+                break;
+            }
+            let waited = start.elapsed();
+            if waited >= self.timeout {
+                return Err(HwError::Timeout { after: waited });
+            }
+            let missing = (buf.len() - avail) as f64 / f64::from(self.sample_rate);
+            std::thread::sleep(Duration::from_secs_f64(missing.clamp(0.000_2, 0.005)));
+        }
+        let dropped = self.shared.overrun.swap(0, Ordering::AcqRel)
+            + self.shared.gap.swap(0, Ordering::AcqRel);
+        let (head, tail) = self.consumer.pop_partial_slice(buf);
+        let len = head.len() + tail.len();
+        self.clock += dropped;
+        let info = BlockInfo {
+            sample_rate: self.sample_rate,
+            sequence: self.sequence,
+            first_sample: self.clock,
+            len,
+            timestamp: BlockInfo::clock_time(self.clock, self.sample_rate),
+            dropped,
+        };
+        self.clock += len as u64;
+        self.sequence += 1;
+        Ok(info)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gap_detector_counts_skipped_frames_only() {
+        let mut g = GapDetector::default();
+        let fs = 96_000;
+        let ns = |frames: u64| u128::from(frames) * 1_000_000_000 / 96_000;
+        assert_eq!(g.gap(0, 960, fs), 0);
+        // on time, with jitter
+        assert_eq!(g.gap(ns(960) + 20_000, 960, fs), 0);
+        assert_eq!(g.gap(ns(1920), 960, fs), 0);
+        // 4800 frames skipped before this callback
+        assert_eq!(g.gap(ns(2880 + 4800), 960, fs), 4800);
+        // back on time
+        assert_eq!(g.gap(ns(2880 + 4800 + 960), 960, fs), 0);
+    }
+
+    #[test]
+    fn config_validation() {
+        assert!(LiveConfig::default().validate().is_ok());
+        let bad = LiveConfig {
+            ring_s: 0.001,
+            ..LiveConfig::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(HwError::InvalidParameter { name: "ring_s", .. })
+        ));
+        assert!(LiveConfig {
+            buffer_frames: 0,
+            ..LiveConfig::default()
+        }
+        .validate()
+        .is_err());
+    }
+}
