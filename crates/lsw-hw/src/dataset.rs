@@ -249,6 +249,28 @@ impl RecordingMeta {
     }
 }
 
+/// The distance of a track at time `t_s`, interpolated linearly between rows and held
+/// constant before the first and after the last row. `None` for an empty track or a
+/// non-finite `t_s`.
+pub fn distance_at(track: &[TrackPoint], t_s: f64) -> Option<f64> {
+    if !t_s.is_finite() {
+        return None;
+    }
+    let first = track.first()?;
+    let last = track.last()?;
+    if t_s <= first.time_s {
+        return Some(first.distance_m);
+    }
+    if t_s >= last.time_s {
+        return Some(last.distance_m);
+    }
+    // first row with time > t_s; it exists and is not the first row
+    let i = track.partition_point(|p| p.time_s <= t_s);
+    let (a, b) = (track[i - 1], track[i]);
+    let w = (t_s - a.time_s) / (b.time_s - a.time_s);
+    Some(a.distance_m + w * (b.distance_m - a.distance_m))
+}
+
 /// Parses a track CSV (`time_s,distance_m` header; one row per line; `#` comment lines
 /// and blank lines ignored; times strictly increasing; distances >= 0).
 ///

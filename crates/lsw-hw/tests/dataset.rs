@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use lsw_hw::dataset::{read_track, MANIFEST_FILE};
+use lsw_hw::dataset::{distance_at, read_track, MANIFEST_FILE};
 use lsw_hw::{
     read_to_end, wav, ArmMotion, Dataset, DatasetWriter, HwError, Manifest, RecordingMeta,
     TrackPoint,
@@ -385,4 +385,73 @@ fn writer_puts_files_in_subfolders_and_overwrites() {
             .collect::<Vec<_>>(),
         ["s2"]
     );
+}
+
+/// The example manifest of docs/dataset-format.md (kept as a fixture) parses and its
+/// entries validate; with WAVs of the right lengths next to it, it opens.
+#[test]
+fn documented_example_manifest_is_valid() {
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/hw/example_manifest.json");
+    let text = std::fs::read_to_string(&fixture).unwrap();
+    let m: Manifest = serde_json::from_str(&text).unwrap();
+    assert_eq!(m.recordings.len(), 3);
+    for r in &m.recordings {
+        r.validate().unwrap();
+    }
+    assert_eq!(m.recordings[1].arm_motion, ArmMotion::Trajectory);
+    assert_eq!(m.recordings[2].object, None);
+    assert!(!m.recordings[2].is_positive());
+    // the doc's copy is the same manifest
+    let doc = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/dataset-format.md"),
+    )
+    .unwrap();
+    let start = doc.find("```json\n").unwrap() + 8;
+    let end = start + doc[start..].find("```").unwrap();
+    let in_doc: Manifest = serde_json::from_str(&doc[start..end]).unwrap();
+    assert_eq!(in_doc, m);
+
+    // build the folder around it and open it
+    let dir = fresh_dir("example");
+    std::fs::write(dir.join(MANIFEST_FILE), &text).unwrap();
+    for r in &m.recordings {
+        let p = dir.join(&r.file);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        wav::write_mono(&p, &samples(96_000 * 5, 0.2), 96_000).unwrap();
+    }
+    std::fs::write(
+        dir.join("day1/hand-0001_track.csv"),
+        "time_s,distance_m\n0.0,0.30\n1.0,0.17\n2.0,0.04\n2.35,0.0\n",
+    )
+    .unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    let t = ds.load_track(&ds.recordings()[0]).unwrap().unwrap();
+    assert_eq!(t.last().unwrap().distance_m, 0.0);
+}
+
+#[test]
+fn track_interpolation() {
+    let t = [
+        TrackPoint {
+            time_s: 1.0,
+            distance_m: 0.3,
+        },
+        TrackPoint {
+            time_s: 2.0,
+            distance_m: 0.1,
+        },
+        TrackPoint {
+            time_s: 4.0,
+            distance_m: 0.0,
+        },
+    ];
+    assert_eq!(distance_at(&t, 0.0), Some(0.3));
+    assert_eq!(distance_at(&t, 1.0), Some(0.3));
+    assert!((distance_at(&t, 1.5).unwrap() - 0.2).abs() < 1e-12);
+    assert_eq!(distance_at(&t, 2.0), Some(0.1));
+    assert!((distance_at(&t, 3.0).unwrap() - 0.05).abs() < 1e-12);
+    assert_eq!(distance_at(&t, 9.0), Some(0.0));
+    assert_eq!(distance_at(&t, f64::NAN), None);
+    assert_eq!(distance_at(&[], 1.0), None);
 }
