@@ -1,0 +1,2 @@
+//! Benchmarks of the rig simulator.
+fn main() {}

@@ -1,0 +1,168 @@
+//! Writing simulated datasets in the `lsw-hw` dataset format (`manifest.json`, one mono
+//! WAV per recording, one `time_s,distance_m` track CSV per recording with an
+//! obstacle), plus `simulation.json` with everything needed to regenerate it.
+
+use std::path::Path;
+
+use lsw_hw::dataset::{ArmMotion as HwArmMotion, DatasetWriter, RecordingMeta, TrackPoint};
+use lsw_hw::Dataset;
+use serde::Serialize;
+
+use crate::arm::ArmMotion;
+use crate::config::SimConfig;
+use crate::error::{Result, SimError};
+use crate::scenario::{scenario_trials, Scenario, ScenarioOptions};
+use crate::sim::Simulator;
+use crate::spec::{Excitation, SimRecording, Transmitter, TrialSpec};
+
+/// Name of the file holding the seed, scenario, options and config of a dataset.
+pub const SIMULATION_FILE: &str = "simulation.json";
+
+#[derive(Serialize)]
+struct SimulationRecord<'a> {
+    generator: &'static str,
+    version: &'static str,
+    scenario: &'a str,
+    seed: u64,
+    options: &'a ScenarioOptions,
+    config: &'a SimConfig,
+}
+
+/// The manifest entry of a simulated recording.
+pub fn recording_meta(sim: &Simulator, spec: &TrialSpec, rec: &SimRecording) -> RecordingMeta {
+    let g = &rec.meta;
+    let carrier = match spec.excitation {
+        Excitation::Tone { freq_hz } => freq_hz,
+        // The format needs a carrier; noise and sweep recordings name the rig's.
+        _ => sim.config().carrier_hz,
+    };
+    let motion = match g.arm_motion {
+        ArmMotion::Still => HwArmMotion::Still,
+        ArmMotion::Trajectory => HwArmMotion::Trajectory,
+        ArmMotion::Random => HwArmMotion::Random,
+    };
+    let mut m = RecordingMeta::new(
+        g.id.clone(),
+        g.sample_rate,
+        carrier,
+        g.scenario.clone(),
+        g.day,
+        motion,
+    );
+    m.object = g.object.clone();
+    m.material = Some(g.material.clone());
+    m.impact_time_s = g.impact_time_s;
+    m.approach_angle_deg = g.approach_angle_deg.map(|a| {
+        let w = a.rem_euclid(360.0);
+        if w > 180.0 {
+            w - 360.0
+        } else {
+            w
+        }
+    });
+    m.position_m = g.position_m.map(|p| p.max(0.0));
+    m.speed_m_s = g.speed_m_s;
+    let mut notes = Vec::new();
+    match spec.excitation {
+        Excitation::Off => notes.push("excitation off".to_string()),
+        Excitation::Sweep { start_hz, end_hz } => {
+            notes.push(format!("linear sweep {start_hz}-{end_hz} Hz"));
+        }
+        Excitation::Tone { .. } => {}
+    }
+    if let Transmitter::Detached { height_m } = spec.transmitter {
+        notes.push(format!(
+            "transmitter detached {height_m} m above the surface"
+        ));
+    }
+    if let Some(min) = rec
+        .track
+        .self_distance_m
+        .iter()
+        .flatten()
+        .copied()
+        .reduce(f64::min)
+    {
+        notes.push(format!("nearest own link {min:.3} m"));
+    }
+    notes.push(format!("simulated, trial index {}", spec.trial_index));
+    m.notes = Some(notes.join("; "));
+    m
+}
+
+/// The obstacle track of a recording as dataset track points (distances clamped at 0
+/// during contact); `None` without an obstacle.
+pub fn track_points(rec: &SimRecording) -> Option<Vec<TrackPoint>> {
+    let t = &rec.track;
+    t.obstacle_distance_m.first().copied().flatten()?;
+    Some(
+        t.time_s
+            .iter()
+            .zip(&t.obstacle_distance_m)
+            .map(|(time_s, d)| TrackPoint {
+                time_s: *time_s,
+                distance_m: d.unwrap_or(f64::INFINITY).max(0.0),
+            })
+            .collect(),
+    )
+}
+
+/// Simulates every recording of `specs` and writes them as a dataset into `out`;
+/// `progress(done, total)` is called after each recording.
+///
+/// # Errors
+/// Any error of [`Simulator::simulate_recording`]; [`SimError::Hw`] when writing fails;
+/// [`SimError::Io`] for `simulation.json`.
+pub fn write_specs(
+    sim: &Simulator,
+    specs: &[TrialSpec],
+    out: impl AsRef<Path>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Dataset> {
+    let mut w = DatasetWriter::create(out.as_ref())?;
+    for (i, spec) in specs.iter().enumerate() {
+        let rec = sim.simulate_recording(spec)?;
+        let meta = recording_meta(sim, spec, &rec);
+        let track = track_points(&rec);
+        w.add(meta, &rec.samples, track.as_deref())?;
+        progress(i + 1, specs.len());
+    }
+    Ok(w.finish()?)
+}
+
+/// Simulates `scenario` with `seed` and writes the dataset into `out`, with
+/// `simulation.json` (seed, scenario, options, config) beside the manifest.
+///
+/// # Errors
+/// Any error of [`scenario_trials`] or [`write_specs`].
+pub fn write_dataset(
+    cfg: &SimConfig,
+    scenario: Scenario,
+    seed: u64,
+    out: impl AsRef<Path>,
+    opt: &ScenarioOptions,
+    progress: impl FnMut(usize, usize),
+) -> Result<Dataset> {
+    let sim = Simulator::new(cfg.clone(), seed)?;
+    let specs = scenario_trials(cfg, scenario, seed, opt)?;
+    let out = out.as_ref();
+    let ds = write_specs(&sim, &specs, out, progress)?;
+    let record = SimulationRecord {
+        generator: "lsw-sim",
+        version: env!("CARGO_PKG_VERSION"),
+        scenario: scenario.name(),
+        seed,
+        options: opt,
+        config: cfg,
+    };
+    let path = out.join(SIMULATION_FILE);
+    let text = serde_json::to_string_pretty(&record).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        source: std::io::Error::other(e),
+    })?;
+    std::fs::write(&path, text + "\n").map_err(|e| SimError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    Ok(ds)
+}

@@ -1,0 +1,111 @@
+//! The error type of every fallible operation in this crate.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `lsw-sim`.
+///
+/// Impossible parameters (a negative speed, an impact before the recording starts, an
+/// unknown object, a carrier above the Nyquist frequency, ...) are reported when a
+/// [`crate::Simulator`] is built or a recording is requested, never as a panic or as a
+/// silently wrong recording.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A parameter is outside its valid range.
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter's name, as in the config or spec struct.
+        name: &'static str,
+        /// The offending value, as a number.
+        value: f64,
+        /// Why it is invalid (the rule it breaks).
+        reason: String,
+    },
+    /// The carrier (or a sweep end) lies at or above half the sample rate.
+    #[error(
+        "frequency {frequency_hz} Hz needs a sample rate above {needed} Hz, got {sample_rate} Hz"
+    )]
+    AboveNyquist {
+        /// The frequency that cannot be represented.
+        frequency_hz: f64,
+        /// The configured sample rate, samples per second.
+        sample_rate: u32,
+        /// Twice the frequency: the smallest sample rate that would do.
+        needed: f64,
+    },
+    /// A scenario name that is not one of [`crate::Scenario::NAMES`].
+    #[error("unknown scenario `{name}`; valid scenarios: {valid}")]
+    UnknownScenario {
+        /// The name given.
+        name: String,
+        /// The valid names, comma separated.
+        valid: String,
+    },
+    /// An object name that is not in the catalogue ([`crate::catalogue::objects`]).
+    #[error("unknown object `{name}`; valid objects: {valid}")]
+    UnknownObject {
+        /// The name given.
+        name: String,
+        /// The valid names, comma separated.
+        valid: String,
+    },
+    /// A link material that is not in the catalogue ([`crate::catalogue::materials`]).
+    #[error("unknown material `{name}`; valid materials: {valid}")]
+    UnknownMaterial {
+        /// The name given.
+        name: String,
+        /// The valid names, comma separated.
+        valid: String,
+    },
+    /// The obstacle's track makes contact before the recording starts, or a segment
+    /// runs backwards in time.
+    #[error("obstacle track invalid: {reason}")]
+    InvalidTrack {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Writing a dataset or a file failed in `lsw-hw`.
+    #[error("hardware / dataset I/O: {0}")]
+    Hw(#[from] lsw_hw::HwError),
+    /// A file-system operation failed.
+    #[error("I/O error on {path}: {source}")]
+    Io {
+        /// The path involved.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// `Result` with [`SimError`].
+pub type Result<T, E = SimError> = std::result::Result<T, E>;
+
+impl SimError {
+    /// Shorthand for [`SimError::InvalidParameter`].
+    pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
+        SimError::InvalidParameter {
+            name,
+            value,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and within `[min, max]`.
+///
+/// # Errors
+/// [`SimError::InvalidParameter`] naming the parameter.
+pub(crate) fn check_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<()> {
+    if !value.is_finite() {
+        return Err(SimError::invalid(name, value, "must be finite"));
+    }
+    if value < min || value > max {
+        return Err(SimError::invalid(
+            name,
+            value,
+            format!("must lie in [{min}, {max}]"),
+        ));
+    }
+    Ok(())
+}

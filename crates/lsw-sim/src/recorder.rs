@@ -1,0 +1,96 @@
+//! [`SimRecorder`]: the simulator behind the `lsw-hw` [`Recorder`] trait, so every
+//! consumer of a recorder (the detector, the CLI's `run --source sim`) runs on
+//! simulated data unchanged.
+
+use std::time::Duration;
+
+use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Recorder};
+
+use crate::error::{Result, SimError};
+use crate::sim::Simulator;
+use crate::spec::TrialSpec;
+use crate::synth::Synth;
+
+impl lsw_hw::Error for SimError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            SimError::Hw(e) => lsw_hw::Error::kind(e),
+            SimError::Io { .. } => ErrorKind::Io,
+            _ => ErrorKind::InvalidInput,
+        }
+    }
+}
+
+/// Streams one simulated recording block by block, as a sound card would.
+///
+/// Blocks are generated on demand (nothing is precomputed, nothing allocated per
+/// block); the timestamps are `first_sample / sample_rate`; nothing is ever dropped.
+/// After the recording's last sample every `read` returns `len == 0`.
+///
+/// ```
+/// use lsw_hw::Recorder;
+/// use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, SimRecorder, Simulator};
+///
+/// let cfg = SimConfig::default();
+/// let opt = ScenarioOptions { duration_s: Some(0.05), ..ScenarioOptions::default() };
+/// let spec = scenario_trials(&cfg, Scenario::ArmNoise, 1, &opt)?.remove(0);
+/// let mut rec = SimRecorder::new(&Simulator::new(cfg, 1)?, &spec)?;
+/// let mut buf = [0.0_f32; 960];
+/// let mut total = 0;
+/// loop {
+///     let info = rec.read(&mut buf)?;
+///     if info.is_end() { break; }
+///     total += info.len;
+/// }
+/// assert_eq!(total, 4_800);
+/// # Ok::<(), lsw_sim::SimError>(())
+/// ```
+pub struct SimRecorder {
+    synth: Synth,
+    sample_rate: u32,
+    sequence: u64,
+}
+
+impl SimRecorder {
+    /// A recorder that plays `spec` through `sim`.
+    ///
+    /// # Errors
+    /// Any error of [`TrialSpec::validate`].
+    pub fn new(sim: &Simulator, spec: &TrialSpec) -> Result<Self> {
+        Ok(SimRecorder {
+            synth: sim.synth(spec)?,
+            sample_rate: sim.config().sample_rate,
+            sequence: 0,
+        })
+    }
+
+    /// Samples still to come.
+    pub fn remaining(&self) -> u64 {
+        self.synth.len() - self.synth.position()
+    }
+}
+
+impl ErrorType for SimRecorder {
+    type Error = SimError;
+}
+
+impl Recorder for SimRecorder {
+    fn sample_rate(&self) -> u32 {
+        self.sample_rate
+    }
+
+    fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo> {
+        let first_sample = self.synth.position();
+        let len = self.synth.fill(buf);
+        let info = BlockInfo {
+            sample_rate: self.sample_rate,
+            sequence: self.sequence,
+            first_sample,
+            len,
+            timestamp: Duration::from_secs_f64(first_sample as f64 / f64::from(self.sample_rate)),
+            dropped: 0,
+        };
+        self.sequence += 1;
+        Ok(info)
+    }
+}
