@@ -1,5 +1,5 @@
-//! Live recording from a sound card through cpal (feature `live-audio`, off by
-//! default).
+//! Live audio through cpal (feature `live-audio`, off by default): [`LiveRecorder`]
+//! records a sound-card input, [`LiveExciter`] plays to an output.
 //!
 //! Building needs ALSA's development files on Linux: on Debian/Ubuntu
 //! `apt-get install libasound2-dev pkg-config`.
@@ -51,8 +51,8 @@ use std::time::{Duration, Instant};
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ErrorType, HwError, Result};
-use crate::traits::{BlockInfo, Recorder};
+use crate::error::{check_finite, ErrorType, HwError, Result};
+use crate::traits::{BlockInfo, Exciter, Recorder};
 
 /// Settings of a [`LiveRecorder`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -200,10 +200,20 @@ pub fn input_devices() -> Result<Vec<String>> {
         .collect())
 }
 
-fn find_device(host: &cpal::Host, wanted: Option<&str>) -> Result<cpal::Device> {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Direction {
+    Input,
+    Output,
+}
+
+fn find_device(host: &cpal::Host, wanted: Option<&str>, dir: Direction) -> Result<cpal::Device> {
     let Some(wanted) = wanted else {
-        return host.default_input_device().ok_or(HwError::Disconnected {
-            detail: "no default input device".into(),
+        let d = match dir {
+            Direction::Input => host.default_input_device(),
+            Direction::Output => host.default_output_device(),
+        };
+        return d.ok_or(HwError::Disconnected {
+            detail: format!("no default {dir:?} device").to_lowercase(),
         });
     };
     if let Ok(id) = wanted.parse::<cpal::DeviceId>() {
@@ -212,7 +222,10 @@ fn find_device(host: &cpal::Host, wanted: Option<&str>) -> Result<cpal::Device> 
         }
     }
     let lower = wanted.to_lowercase();
-    let devices = host.input_devices().map_err(|e| backend(&e))?;
+    let devices: Vec<cpal::Device> = match dir {
+        Direction::Input => host.input_devices().map_err(|e| backend(&e))?.collect(),
+        Direction::Output => host.output_devices().map_err(|e| backend(&e))?.collect(),
+    };
     for d in devices {
         let name = d
             .description()
@@ -227,7 +240,60 @@ fn find_device(host: &cpal::Host, wanted: Option<&str>) -> Result<cpal::Device> 
         }
     }
     Err(HwError::Disconnected {
-        detail: format!("no input device matches `{wanted}`"),
+        detail: format!("no {dir:?} device matches `{wanted}`").to_lowercase(),
+    })
+}
+
+fn device_name(device: &cpal::Device) -> String {
+    device
+        .description()
+        .map(|d| d.name().to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// Picks an f32 config at `rate` with the fewest channels that include `channel`, and
+/// a fixed buffer of `buffer_frames` clamped into the device's range.
+fn choose_config(
+    device_name: &str,
+    ranges: &[cpal::SupportedStreamConfigRange],
+    rate: u32,
+    channel: u16,
+    buffer_frames: u32,
+) -> Result<cpal::StreamConfig> {
+    let chosen = ranges
+        .iter()
+        .filter(|r| {
+            r.sample_format() == cpal::SampleFormat::F32
+                && r.channels() > channel
+                && (r.min_sample_rate()..=r.max_sample_rate()).contains(&rate)
+        })
+        .min_by_key(|r| r.channels())
+        .ok_or_else(|| HwError::Unsupported {
+            what: format!(
+                "device `{device_name}` has no f32 stream at {rate} Hz with channel {channel}; it offers: {}",
+                ranges
+                    .iter()
+                    .map(|r| format!(
+                        "{:?} {}ch {}-{} Hz",
+                        r.sample_format(),
+                        r.channels(),
+                        r.min_sample_rate(),
+                        r.max_sample_rate()
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        })?;
+    let buffer_size = match *chosen.buffer_size() {
+        cpal::SupportedBufferSize::Range { min, max } => {
+            cpal::BufferSize::Fixed(buffer_frames.clamp(min, max))
+        }
+        cpal::SupportedBufferSize::Unknown => cpal::BufferSize::Fixed(buffer_frames),
+    };
+    Ok(cpal::StreamConfig {
+        channels: chosen.channels(),
+        sample_rate: rate,
+        buffer_size,
     })
 }
 
@@ -266,53 +332,20 @@ impl LiveRecorder {
     pub fn open(cfg: &LiveConfig) -> Result<Self> {
         cfg.validate()?;
         let host = cpal::default_host();
-        let device = find_device(&host, cfg.device.as_deref())?;
-        let device_name = device
-            .description()
-            .map(|d| d.name().to_string())
-            .unwrap_or_else(|_| "?".into());
+        let device = find_device(&host, cfg.device.as_deref(), Direction::Input)?;
+        let device_name = device_name(&device);
         let ranges: Vec<cpal::SupportedStreamConfigRange> = device
             .supported_input_configs()
             .map_err(|e| backend(&e))?
             .collect();
-        let chosen = ranges
-            .iter()
-            .filter(|r| {
-                r.sample_format() == cpal::SampleFormat::F32
-                    && r.channels() > cfg.channel
-                    && (r.min_sample_rate()..=r.max_sample_rate()).contains(&cfg.sample_rate)
-            })
-            .min_by_key(|r| r.channels())
-            .ok_or_else(|| HwError::Unsupported {
-                what: format!(
-                    "device `{device_name}` has no f32 input at {} Hz with channel {}; it offers: {}",
-                    cfg.sample_rate,
-                    cfg.channel,
-                    ranges
-                        .iter()
-                        .map(|r| format!(
-                            "{:?} {}ch {}-{} Hz",
-                            r.sample_format(),
-                            r.channels(),
-                            r.min_sample_rate(),
-                            r.max_sample_rate()
-                        ))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            })?;
-        let buffer = match *chosen.buffer_size() {
-            cpal::SupportedBufferSize::Range { min, max } => {
-                cpal::BufferSize::Fixed(cfg.buffer_frames.clamp(min, max))
-            }
-            cpal::SupportedBufferSize::Unknown => cpal::BufferSize::Fixed(cfg.buffer_frames),
-        };
-        let channels = chosen.channels();
-        let config = cpal::StreamConfig {
-            channels,
-            sample_rate: cfg.sample_rate,
-            buffer_size: buffer,
-        };
+        let config = choose_config(
+            &device_name,
+            &ranges,
+            cfg.sample_rate,
+            cfg.channel,
+            cfg.buffer_frames,
+        )?;
+        let channels = config.channels;
         let ring = (cfg.ring_s * f64::from(cfg.sample_rate)).ceil() as usize;
         let (mut producer, consumer) = rtrb::RingBuffer::<f32>::new(ring);
         let shared = Arc::new(Shared::default());
@@ -446,6 +479,291 @@ impl Recorder for LiveRecorder {
     }
 }
 
+/// Settings of a [`LiveExciter`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LiveOutputConfig {
+    /// Output device: `None` for the default; otherwise an id or a name substring, as
+    /// in [`LiveConfig::device`].
+    pub device: Option<String>,
+    /// Sample rate, Hz. Default: the paper's 96 kHz.
+    pub sample_rate: u32,
+    /// Which output channel carries the signal (0-based); the others are silent.
+    pub channel: u16,
+    /// Fixed device buffer, frames (clamped into the device's range). Default 960.
+    pub buffer_frames: u32,
+    /// Ring buffer between writer and callback, s of audio (> 0). Default 0.2: the
+    /// latency between `write` and the DAC when the ring is kept full.
+    pub ring_s: f64,
+    /// Longest wait for room in the ring in `write`, s (> 0). Default 1.
+    pub write_timeout_s: f64,
+}
+
+impl Default for LiveOutputConfig {
+    fn default() -> Self {
+        LiveOutputConfig {
+            device: None,
+            sample_rate: crate::generator::SAMPLE_RATE_HZ,
+            channel: 0,
+            buffer_frames: 960,
+            ring_s: 0.2,
+            write_timeout_s: 1.0,
+        }
+    }
+}
+
+impl LiveOutputConfig {
+    /// Checks the fields.
+    ///
+    /// # Errors
+    /// [`HwError::InvalidParameter`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
+        LiveConfig {
+            device: None,
+            sample_rate: self.sample_rate,
+            channel: self.channel,
+            buffer_frames: self.buffer_frames,
+            ring_s: self.ring_s,
+            read_timeout_s: self.write_timeout_s,
+        }
+        .validate()
+        .map_err(|e| match e {
+            HwError::InvalidParameter {
+                name: "read_timeout_s",
+                value,
+                reason,
+            } => HwError::InvalidParameter {
+                name: "write_timeout_s",
+                value,
+                reason,
+            },
+            other => other,
+        })
+    }
+}
+
+#[derive(Debug, Default)]
+struct OutShared {
+    underrun: AtomicU64,
+    xruns: AtomicU64,
+    disconnected: AtomicBool,
+}
+
+/// An [`Exciter`] on a live sound-card output: `write` queues samples in a wait-free
+/// ring buffer that the audio callback drains into the DAC.
+///
+/// `write` waits until the whole buffer fits in the ring, then queues it at once, so
+/// a [`HwError::Timeout`] means nothing was queued and the same call can be retried.
+/// When the ring runs empty after playback started, the callback plays silence and
+/// counts the missing samples ([`LiveExciter::underruns`]). A generator keeps the
+/// signal phase-continuous across writes (see [`crate::play`]).
+///
+/// ```no_run
+/// use lsw_hw::live::{LiveExciter, LiveOutputConfig};
+/// use lsw_hw::{play, ToneConfig, ToneSource};
+/// let mut dac = LiveExciter::open(&LiveOutputConfig::default())?;
+/// let mut tone = ToneSource::new(&ToneConfig::default())?; // 19 kHz carrier
+/// play(&mut dac, &mut tone, 96_000 * 10, &mut vec![0.0; 960])?; // 10 s
+/// dac.drain(std::time::Duration::from_secs(1))?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct LiveExciter {
+    stream: cpal::Stream,
+    producer: rtrb::Producer<f32>,
+    shared: Arc<OutShared>,
+    sample_rate: u32,
+    timeout: Duration,
+    device_name: String,
+    channels: u16,
+}
+
+impl std::fmt::Debug for LiveExciter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveExciter")
+            .field("device", &self.device_name)
+            .field("sample_rate", &self.sample_rate)
+            .field("channels", &self.channels)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LiveExciter {
+    /// Opens the output device with an f32 config at `cfg.sample_rate` and starts the
+    /// stream (playing silence until the first write).
+    ///
+    /// # Errors
+    /// As [`LiveRecorder::open`].
+    pub fn open(cfg: &LiveOutputConfig) -> Result<Self> {
+        cfg.validate()?;
+        let host = cpal::default_host();
+        let device = find_device(&host, cfg.device.as_deref(), Direction::Output)?;
+        let device_name = device_name(&device);
+        let ranges: Vec<cpal::SupportedStreamConfigRange> = device
+            .supported_output_configs()
+            .map_err(|e| backend(&e))?
+            .collect();
+        let config = choose_config(
+            &device_name,
+            &ranges,
+            cfg.sample_rate,
+            cfg.channel,
+            cfg.buffer_frames,
+        )?;
+        let channels = config.channels;
+        let ring = (cfg.ring_s * f64::from(cfg.sample_rate)).ceil() as usize;
+        let (producer, mut consumer) = rtrb::RingBuffer::<f32>::new(ring);
+        let shared = Arc::new(OutShared::default());
+        let (cb_shared, err_shared) = (Arc::clone(&shared), Arc::clone(&shared));
+        let ch = usize::from(cfg.channel);
+        let nch = usize::from(channels);
+        let mut primed = false;
+        let data_cb = move |data: &mut [f32], _info: &cpal::OutputCallbackInfo| {
+            data.fill(0.0);
+            let frames = data.len() / nch;
+            let n = frames.min(consumer.slots());
+            if let Ok(chunk) = consumer.read_chunk(n) {
+                let (a, b) = chunk.as_slices();
+                for (frame, &v) in data.chunks_exact_mut(nch).zip(a.iter().chain(b)) {
+                    frame[ch] = v;
+                }
+                chunk.commit_all();
+            }
+            primed |= n > 0;
+            if primed && n < frames {
+                cb_shared
+                    .underrun
+                    .fetch_add((frames - n) as u64, Ordering::Relaxed);
+            }
+        };
+        let err_cb = move |e: cpal::Error| match e.kind() {
+            cpal::ErrorKind::Xrun => {
+                err_shared.xruns.fetch_add(1, Ordering::Relaxed);
+            }
+            cpal::ErrorKind::DeviceNotAvailable
+            | cpal::ErrorKind::HostUnavailable
+            | cpal::ErrorKind::StreamInvalidated => {
+                err_shared.disconnected.store(true, Ordering::Release);
+            }
+            _ => {}
+        };
+        let stream = device
+            .build_output_stream::<f32, _, _>(config, data_cb, err_cb, None)
+            .map_err(|e| backend(&e))?;
+        stream.play().map_err(|e| backend(&e))?;
+        Ok(LiveExciter {
+            stream,
+            producer,
+            shared,
+            sample_rate: cfg.sample_rate,
+            timeout: Duration::from_secs_f64(cfg.write_timeout_s),
+            device_name,
+            channels,
+        })
+    }
+
+    /// The device's name.
+    pub fn device_name(&self) -> &str {
+        &self.device_name
+    }
+
+    /// Samples of silence played because the ring ran empty after playback started.
+    pub fn underruns(&self) -> u64 {
+        self.shared.underrun.load(Ordering::Relaxed)
+    }
+
+    /// xrun reports of the backend so far.
+    pub fn xruns(&self) -> u64 {
+        self.shared.xruns.load(Ordering::Relaxed)
+    }
+
+    /// Waits until every queued sample has gone to the device (or `timeout`).
+    ///
+    /// # Errors
+    /// [`HwError::Timeout`] if samples are still queued after `timeout`;
+    /// [`HwError::Disconnected`].
+    pub fn drain(&self, timeout: Duration) -> Result<()> {
+        let start = Instant::now();
+        let cap = self.producer.buffer().capacity();
+        loop {
+            if self.shared.disconnected.load(Ordering::Acquire) {
+                return Err(self.gone());
+            }
+            if self.producer.slots() == cap {
+                return Ok(());
+            }
+            if start.elapsed() >= timeout {
+                return Err(HwError::Timeout {
+                    after: start.elapsed(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Pauses the device stream.
+    ///
+    /// # Errors
+    /// Mapped from cpal.
+    pub fn pause(&self) -> Result<()> {
+        self.stream.pause().map_err(|e| backend(&e))
+    }
+
+    /// Resumes a paused stream.
+    ///
+    /// # Errors
+    /// Mapped from cpal.
+    pub fn resume(&self) -> Result<()> {
+        self.stream.play().map_err(|e| backend(&e))
+    }
+
+    fn gone(&self) -> HwError {
+        HwError::Disconnected {
+            detail: format!("output device `{}` went away", self.device_name),
+        }
+    }
+}
+
+impl ErrorType for LiveExciter {
+    type Error = HwError;
+}
+
+impl Exciter for LiveExciter {
+    fn sample_rate(&self) -> u32 {
+        self.sample_rate
+    }
+
+    fn write(&mut self, buf: &[f32]) -> Result<()> {
+        check_finite(buf)?;
+        let cap = self.producer.buffer().capacity();
+        if buf.len() > cap {
+            return Err(HwError::LengthMismatch {
+                name: "buf",
+                expected: cap,
+                got: buf.len(),
+            });
+        }
+        let start = Instant::now();
+        loop {
+            if self.shared.disconnected.load(Ordering::Acquire) {
+                return Err(self.gone());
+            }
+            let free = self.producer.slots();
+            if free >= buf.len() {
+                break;
+            }
+            let waited = start.elapsed();
+            if waited >= self.timeout {
+                return Err(HwError::Timeout { after: waited });
+            }
+            let missing = (buf.len() - free) as f64 / f64::from(self.sample_rate);
+            std::thread::sleep(Duration::from_secs_f64(missing.clamp(0.000_2, 0.005)));
+        }
+        let (_, rest) = self.producer.push_partial_slice(buf);
+        debug_assert!(rest.is_empty());
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -468,6 +786,18 @@ mod tests {
     #[test]
     fn config_validation() {
         assert!(LiveConfig::default().validate().is_ok());
+        assert!(LiveOutputConfig::default().validate().is_ok());
+        assert!(matches!(
+            LiveOutputConfig {
+                write_timeout_s: 0.0,
+                ..LiveOutputConfig::default()
+            }
+            .validate(),
+            Err(HwError::InvalidParameter {
+                name: "write_timeout_s",
+                ..
+            })
+        ));
         let bad = LiveConfig {
             ring_s: 0.001,
             ..LiveConfig::default()
