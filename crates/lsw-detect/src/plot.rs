@@ -1,0 +1,464 @@
+//! Headless plots (feature `plots`, on by default): the ROC curve, and a score trace
+//! with its Stop / Clear events over the envelope. PNG or SVG, chosen by the file
+//! extension.
+//!
+//! Text in PNGs is rendered with ab_glyph from the bundled DejaVu Sans
+//! (`assets/DejaVuSans.ttf`, Bitstream Vera licence, `assets/LICENSE-DejaVu.txt`),
+//! registered once as plotters' `"sans-serif"` family; no system fonts or fontconfig
+//! are needed. SVGs carry the text as `<text>` elements.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::detector::{Decision, Event, EventKind};
+use crate::error::{DetectError, Result};
+use crate::roc::Roc;
+use crate::threshold::{ThresholdChoice, ThresholdMethod};
+
+/// The bundled font (DejaVu Sans 2.37, unmodified).
+pub static FONT_DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Registers the bundled font as plotters' `"sans-serif"` (once per process).
+///
+/// # Errors
+/// [`DetectError::Plot`] if the font cannot be parsed (never for the bundled file).
+pub fn register_bundled_font() -> Result<()> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_DEJAVU_SANS).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(DetectError::Plot {
+            path: "assets/DejaVuSans.ttf".into(),
+            reason: "the bundled font could not be parsed".into(),
+        })
+    }
+}
+
+/// The image format of a plot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageFormat {
+    /// PNG (bitmap).
+    Png,
+    /// SVG (vector).
+    Svg,
+}
+
+impl ImageFormat {
+    /// The format named by a path's extension (`.png` or `.svg`, any case).
+    ///
+    /// # Errors
+    /// [`DetectError::Plot`] for any other extension.
+    pub fn from_path(path: &Path) -> Result<Self> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("png") => Ok(ImageFormat::Png),
+            Some("svg") => Ok(ImageFormat::Svg),
+            _ => Err(DetectError::Plot {
+                path: path.display().to_string(),
+                reason: "unknown image format: use a .png or .svg extension".into(),
+            }),
+        }
+    }
+}
+
+/// Size of a plot in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlotSize {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+impl Default for PlotSize {
+    fn default() -> Self {
+        Self {
+            width: 900,
+            height: 700,
+        }
+    }
+}
+
+fn render(
+    path: &Path,
+    size: PlotSize,
+    draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
+    draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> std::result::Result<(), String>,
+) -> Result<()> {
+    if size.width < 200 || size.height < 150 {
+        return Err(DetectError::Plot {
+            path: path.display().to_string(),
+            reason: format!(
+                "plot size {}x{} is too small (at least 200x150)",
+                size.width, size.height
+            ),
+        });
+    }
+    register_bundled_font()?;
+    let err = |reason: String| DetectError::Plot {
+        path: path.display().to_string(),
+        reason,
+    };
+    match ImageFormat::from_path(path)? {
+        ImageFormat::Png => {
+            let root = BitMapBackend::new(path, (size.width, size.height)).into_drawing_area();
+            draw_png(&root).map_err(err)?;
+            root.present().map_err(|e| err(e.to_string()))
+        }
+        ImageFormat::Svg => {
+            let root = SVGBackend::new(path, (size.width, size.height)).into_drawing_area();
+            draw_svg(&root).map_err(err)?;
+            root.present().map_err(|e| err(e.to_string()))
+        }
+    }
+}
+
+fn method_label(m: &ThresholdMethod) -> String {
+    match m {
+        ThresholdMethod::Knee => "knee".into(),
+        ThresholdMethod::Youden => "Youden J".into(),
+        ThresholdMethod::TnrTarget { target } => format!("TNR >= {target}"),
+    }
+}
+
+fn radius(i: usize) -> i32 {
+    10 - 2 * (i.min(3) as i32)
+}
+
+fn mark_color(i: usize) -> RGBColor {
+    [RED, MAGENTA, RGBColor(0, 150, 0), CYAN][i % 4]
+}
+
+fn draw_roc<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    roc: &Roc,
+    marks: &[ThresholdChoice],
+) -> std::result::Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "ROC: AUC = {:.4} ({} positives, {} negatives)",
+                roc.auc(),
+                roc.positives,
+                roc.negatives
+            ),
+            ("sans-serif", 24),
+        )
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..1f64, 0f64..1.0001f64)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc("false positive rate")
+        .y_desc("true positive rate")
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, 0.0), (1.0, 1.0)],
+            RGBColor(170, 170, 170).stroke_width(1),
+        ))
+        .map_err(e)?
+        .label("chance")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(170, 170, 170)));
+    chart
+        .draw_series(LineSeries::new(
+            roc.fpr.iter().copied().zip(roc.tpr.iter().copied()),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(e)?
+        .label("detector")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    for (i, m) in marks.iter().enumerate() {
+        let c = mark_color(i);
+        chart
+            // Earlier marks are drawn larger, so coinciding choices stay visible.
+            .draw_series([Circle::new((m.fpr, m.tpr), radius(i), c.filled())])
+            .map_err(e)?
+            .label(format!(
+                "{}: threshold {:.3} (TPR {:.1} %, TNR {:.1} %)",
+                method_label(&m.method),
+                m.threshold,
+                100.0 * m.tpr,
+                100.0 * m.tnr
+            ))
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// Draws a ROC curve with optional marked operating points (knee, Youden, TNR target)
+/// to `path` (`.png` or `.svg`).
+///
+/// # Errors
+/// [`DetectError::Plot`] for an unknown extension, a too-small size, or a failed
+/// write.
+pub fn plot_roc(roc: &Roc, marks: &[ThresholdChoice], path: &Path, size: PlotSize) -> Result<()> {
+    render(
+        path,
+        size,
+        |r| draw_roc(r, roc, marks),
+        |r| draw_roc(r, roc, marks),
+    )
+}
+
+/// The data of a score-trace plot. Times are seconds of stream time.
+#[derive(Debug, Clone, Copy)]
+pub struct Trace<'a> {
+    /// Title above the plot.
+    pub title: &'a str,
+    /// Per-window scores; window `k` covers `[k, k + 1) * window_s`.
+    pub scores: &'a [f32],
+    /// Duration of one score window in seconds.
+    pub window_s: f64,
+    /// The detector's decisions (their means are drawn at their times).
+    pub decisions: &'a [Decision],
+    /// The detector's events (vertical lines: Stop red, Clear green).
+    pub events: &'a [Event],
+    /// The detector threshold (a horizontal line).
+    pub threshold: f64,
+    /// The envelope and its sample rate in hertz, drawn in a panel above, if given.
+    pub envelope: Option<(&'a [f32], f64)>,
+    /// Impact time in seconds, drawn as a black line, if known.
+    pub impact_s: Option<f64>,
+}
+
+/// Min/max decimation of a long signal to about `2 * buckets` points.
+fn decimate(x: &[f32], rate: f64, buckets: usize) -> Vec<(f64, f64)> {
+    let per = x.len().div_ceil(buckets.max(1)).max(1);
+    let mut out = Vec::with_capacity(2 * x.len().div_ceil(per));
+    for (b, chunk) in x.chunks(per).enumerate() {
+        let t = (b * per) as f64 / rate;
+        let (lo, hi) = chunk
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        out.push((t, f64::from(lo)));
+        out.push((t, f64::from(hi)));
+    }
+    out
+}
+
+fn event_color(kind: EventKind) -> RGBColor {
+    match kind {
+        EventKind::Stop => RED,
+        EventKind::Clear => RGBColor(0, 150, 0),
+    }
+}
+
+fn draw_events<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    trace: &Trace<'_>,
+    y0: f64,
+    y1: f64,
+) -> std::result::Result<(), String>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    for ev in trace.events {
+        chart
+            .draw_series([PathElement::new(
+                [(ev.time_s, y0), (ev.time_s, y1)],
+                event_color(ev.kind).stroke_width(2),
+            )])
+            .map_err(e)?;
+    }
+    if let Some(t) = trace.impact_s {
+        chart
+            .draw_series([PathElement::new([(t, y0), (t, y1)], BLACK.stroke_width(2))])
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+fn draw_trace<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    trace: &Trace<'_>,
+) -> std::result::Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root.titled(trace.title, ("sans-serif", 24)).map_err(e)?;
+    let t_end = (trace.scores.len() as f64 * trace.window_s)
+        .max(trace.envelope.map_or(0.0, |(x, r)| x.len() as f64 / r))
+        .max(trace.impact_s.unwrap_or(0.0))
+        .max(trace.window_s);
+    let (top, bottom) = match trace.envelope {
+        Some(_) => {
+            let (a, b) = root.split_vertically(root.dim_in_pixel().1 * 2 / 5);
+            (Some(a), b)
+        }
+        None => (None, root.clone()),
+    };
+
+    if let (Some(top), Some((env, rate))) = (top, trace.envelope) {
+        let pts = decimate(env, rate, 1500);
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.1), hi.max(p.1))
+            });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            let pad = 0.05 * (hi - lo);
+            (lo - pad, hi + pad)
+        } else {
+            (lo.min(0.0) - 1.0, hi.max(0.0) + 1.0)
+        };
+        let mut chart = ChartBuilder::on(&top)
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0f64..t_end, lo..hi)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .y_desc("envelope")
+            .label_style(("sans-serif", 16))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(pts, RGBColor(60, 60, 140).stroke_width(1)))
+            .map_err(e)?;
+        draw_events(&mut chart, trace, lo, hi)?;
+    }
+
+    let mut chart = ChartBuilder::on(&bottom)
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..t_end, 0f64..1.02f64)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc("time (s)")
+        .y_desc("score")
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    let w = trace.window_s;
+    chart
+        .draw_series(LineSeries::new(
+            trace
+                .scores
+                .iter()
+                .enumerate()
+                .map(|(k, &s)| ((k as f64 + 0.5) * w, f64::from(s))),
+            RGBColor(120, 160, 230).stroke_width(1),
+        ))
+        .map_err(e)?
+        .label("window score (0.01 s)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(120, 160, 230)));
+    chart
+        .draw_series(LineSeries::new(
+            trace.decisions.iter().map(|d| (d.time_s, d.mean)),
+            RGBColor(230, 120, 0).stroke_width(3),
+        ))
+        .map_err(e)?
+        .label("detector mean")
+        .legend(|(x, y)| {
+            PathElement::new([(x, y), (x + 20, y)], RGBColor(230, 120, 0).stroke_width(3))
+        });
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, trace.threshold), (t_end, trace.threshold)],
+            BLACK.mix(0.6).stroke_width(1),
+        ))
+        .map_err(e)?
+        .label(format!("threshold {:.3}", trace.threshold))
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.6)));
+    draw_events(&mut chart, trace, 0.0, 1.02)?;
+    // Legend entries for the event lines.
+    chart
+        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+        .map_err(e)?
+        .label("Stop")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED.stroke_width(2)));
+    chart
+        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+        .map_err(e)?
+        .label("Clear")
+        .legend(|(x, y)| {
+            PathElement::new([(x, y), (x + 20, y)], RGBColor(0, 150, 0).stroke_width(2))
+        });
+    if trace.impact_s.is_some() {
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(e)?
+            .label("impact")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// Draws a score trace with the detector's mean, threshold, Stop / Clear events and,
+/// if given, the envelope above, to `path` (`.png` or `.svg`).
+///
+/// # Errors
+/// [`DetectError::Plot`] for an unknown extension, a too-small size, or a failed
+/// write; [`DetectError::InvalidParameter`] for a non-positive `window_s` or envelope
+/// rate.
+pub fn plot_trace(trace: &Trace<'_>, path: &Path, size: PlotSize) -> Result<()> {
+    if !(trace.window_s.is_finite() && trace.window_s > 0.0) {
+        return Err(DetectError::invalid(
+            "window_s",
+            trace.window_s,
+            "must be finite and > 0",
+        ));
+    }
+    if let Some((_, rate)) = trace.envelope {
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(DetectError::invalid(
+                "envelope rate",
+                rate,
+                "must be finite and > 0",
+            ));
+        }
+    }
+    render(
+        path,
+        size,
+        |r| draw_trace(r, trace),
+        |r| draw_trace(r, trace),
+    )
+}
