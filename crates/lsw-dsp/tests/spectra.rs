@@ -124,6 +124,54 @@ fn transfer_function_matches_scipy() {
 }
 
 #[test]
+fn carrier_from_the_sweep_fixture_is_the_link_resonance() {
+    // H1 of the fixture's link (a 19 kHz peak filter plus a broadband path) against a
+    // flat noise floor: the carrier is the bin where the exact |b(z)/a(z)|² peaks in
+    // 15-25 kHz, within one bin.
+    let f = fixture("tf_sweep.json");
+    let cfg = WelchConfig {
+        sample_rate: f["sample_rate"].as_f64().unwrap(),
+        segment_len: f["segment_len"].as_u64().unwrap() as usize,
+        overlap: f["overlap"].as_u64().unwrap() as usize,
+    };
+    let mut w = Welch::new(&cfg).unwrap();
+    let x = f32s(&f["x"]);
+    let tf = w.transfer_function(&x, &f32s(&f["y"])).unwrap();
+    // dirty scratch: a PSD after the cross spectra equals the cross's Pxx
+    assert_eq!(w.psd(&x).unwrap().values, tf.pxx);
+    let gain = tf.gain();
+    let noise = Spectrum {
+        frequencies_hz: gain.frequencies_hz.clone(),
+        values: vec![1e-6; gain.len()],
+    };
+    let c = select_carrier(&gain, &noise, DEFAULT_CARRIER_BAND).unwrap();
+    let (b, a) = (f64s(&f["b"]), f64s(&f["a"]));
+    let exact = |fk: f64| {
+        let z = num_complex::Complex::from_polar(
+            1.0,
+            -2.0 * std::f64::consts::PI * fk / cfg.sample_rate,
+        );
+        let poly = |c: &[f64]| c[0] + c[1] * z + c[2] * z * z;
+        (poly(&b) / poly(&a)).norm_sqr()
+    };
+    let best = gain
+        .frequencies_hz
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| (15_000.0..=25_000.0).contains(*f))
+        .max_by(|p, q| exact(*p.1).total_cmp(&exact(*q.1)))
+        .unwrap()
+        .0;
+    assert!(
+        c.bin.abs_diff(best) <= 1,
+        "chose {} Hz, exact peak at {} Hz",
+        c.frequency_hz,
+        gain.frequencies_hz[best]
+    );
+    assert!((c.frequency_hz - 19_000.0).abs() < 2.0 * cfg.resolution_hz());
+}
+
+#[test]
 fn welch_parseval_and_tone_power() {
     // A tone of amplitude A on a bin centre: the PSD integrates to A²/2.
     let cfg = WelchConfig {
