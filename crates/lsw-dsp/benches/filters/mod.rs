@@ -34,6 +34,20 @@ fn test_signal(n: usize) -> Vec<f32> {
 pub fn bench_filters(c: &mut Criterion) {
     let x = test_signal(SECOND);
     let bp_cfg = BandpassConfig::default();
+    let mut g = c.benchmark_group("bandpass_only");
+    {
+        let mut bp = Bandpass::new(&bp_cfg).unwrap();
+        let mut y = vec![0.0f32; SECOND];
+        g.throughput(Throughput::Elements(SECOND as u64));
+        g.bench_function("second", |b| {
+            b.iter(|| {
+                bp.process(&x, &mut y).unwrap();
+                black_box(&y);
+            })
+        });
+    }
+    g.finish();
+
     let mut g = c.benchmark_group("bandpass+stream_analytic");
     for (name, len) in [("block300", PAPER_BLOCK_LEN), ("second", SECOND)] {
         let mut bp = Bandpass::new(&bp_cfg).unwrap();
