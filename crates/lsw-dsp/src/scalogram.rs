@@ -110,6 +110,8 @@ pub const DEFAULT_CENTER: f64 = 1.0;
 pub const PYWT_DEFAULT_PRECISION: u32 = 12;
 /// The largest FFT length [`Scalogram::new`] accepts (2^26 samples).
 pub const MAX_FFT_LEN: usize = 1 << 26;
+/// The most matrix cells (`n_freqs × n_samples`) [`Scalogram::new`] accepts (2^28, 1 GiB).
+pub const MAX_CELLS: usize = 1 << 28;
 
 /// How the coefficients are scaled and discretised; see the module docs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -486,13 +488,23 @@ impl Scalogram {
     /// Plans the transform of signals of `n_samples` samples.
     ///
     /// # Errors
-    /// [`DspError::InvalidParameter`] for a bad config, or when `f_min` is so low that
-    /// the padded FFT would exceed [`MAX_FFT_LEN`]; [`DspError::TooShort`] for
-    /// `n_samples == 0`.
+    /// [`DspError::InvalidParameter`] for a bad config, when `f_min` is so low that
+    /// the padded FFT would exceed [`MAX_FFT_LEN`], or when the matrix would exceed
+    /// [`MAX_CELLS`]; [`DspError::TooShort`] for `n_samples == 0`.
     pub fn new(cfg: &ScalogramConfig, n_samples: usize) -> Result<Self> {
         cfg.validate()?;
         if n_samples == 0 {
             return Err(DspError::TooShort { needed: 1, got: 0 });
+        }
+        if cfg.n_freqs.saturating_mul(n_samples) > MAX_CELLS {
+            return Err(DspError::invalid(
+                "n_freqs",
+                cfg.n_freqs as f64,
+                format!(
+                    "{} rows of {n_samples} samples exceed {MAX_CELLS} cells",
+                    cfg.n_freqs
+                ),
+            ));
         }
         let frequencies_hz = cfg.frequencies_hz();
         let scales = cfg.scales();

@@ -49,6 +49,8 @@ use crate::error::{check_finite, check_len, DspError, Result};
 /// Default segment length, 4096 samples (23.4 Hz bins at 96 kHz). scipy's default is
 /// 256; the longer segment resolves the carrier band finely.
 pub const DEFAULT_SEGMENT_LEN: usize = 4096;
+/// The longest segment [`WelchConfig::validate`] accepts, 2^24 samples.
+pub const MAX_SEGMENT_LEN: usize = 1 << 24;
 /// The allowed carrier band of [`select_carrier`] by default, hertz: 15-25 kHz.
 pub const DEFAULT_CARRIER_BAND: (f64, f64) = (15_000.0, 25_000.0);
 
@@ -58,7 +60,7 @@ pub const DEFAULT_CARRIER_BAND: (f64, f64) = (15_000.0, 25_000.0);
 pub struct WelchConfig {
     /// Sample rate, samples per second; finite and `> 0`.
     pub sample_rate: f64,
-    /// Samples per segment (also the FFT length); `>= 2`.
+    /// Samples per segment (also the FFT length); `2..=`[`MAX_SEGMENT_LEN`].
     pub segment_len: usize,
     /// Samples shared by consecutive segments; `< segment_len`. scipy's default is
     /// half the segment.
@@ -88,11 +90,11 @@ impl WelchConfig {
                 "must be finite and positive",
             ));
         }
-        if self.segment_len < 2 {
+        if !(2..=MAX_SEGMENT_LEN).contains(&self.segment_len) {
             return Err(DspError::invalid(
                 "segment_len",
                 self.segment_len as f64,
-                "must be at least 2",
+                format!("must be in 2..={MAX_SEGMENT_LEN}"),
             ));
         }
         if self.overlap >= self.segment_len {

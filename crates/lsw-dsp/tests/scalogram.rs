@@ -318,6 +318,17 @@ fn bad_configs_and_inputs_are_typed_errors() {
         Scalogram::new(&base, 0),
         Err(DspError::TooShort { .. })
     ));
+    let many = ScalogramConfig {
+        n_freqs: 1 << 20,
+        ..base.clone()
+    };
+    assert!(matches!(
+        Scalogram::new(&many, 1 << 10),
+        Err(DspError::InvalidParameter {
+            name: "n_freqs",
+            ..
+        })
+    ));
     let mut cwt = Scalogram::new(&base, 100).unwrap();
     let mut out = cwt.make_output();
     assert!(matches!(

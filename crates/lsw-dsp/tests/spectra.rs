@@ -370,6 +370,11 @@ fn welch_config_and_input_errors() {
             overlap: 64,
             ..Default::default()
         },
+        WelchConfig {
+            segment_len: 1 << 30,
+            overlap: 0,
+            ..Default::default()
+        },
     ];
     for cfg in &bad {
         assert!(
