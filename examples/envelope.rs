@@ -143,6 +143,23 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The error and its causes, skipping a cause whose text the previous one already shows.
+fn chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    let mut prev = String::new();
+    for cause in e.chain() {
+        let msg = cause.to_string();
+        if !prev.contains(&msg) {
+            if !out.is_empty() {
+                out.push_str(": ");
+            }
+            out.push_str(&msg);
+        }
+        prev = msg;
+    }
+    out
+}
+
 fn main() -> ExitCode {
     match parse(std::env::args().skip(1)) {
         Ok(None) => {
@@ -152,7 +169,7 @@ fn main() -> ExitCode {
         Ok(Some(args)) => match run(args) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
-                eprintln!("error: {e:#}");
+                eprintln!("error: {}", chain(&e));
                 ExitCode::FAILURE
             }
         },

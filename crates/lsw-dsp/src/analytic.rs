@@ -119,6 +119,11 @@ impl BlockAnalytic {
         })
     }
 
+    /// A zeroed output buffer for `len` input samples.
+    pub fn make_output_vec(&self, len: usize) -> Vec<Complex32> {
+        vec![Complex32::default(); len]
+    }
+
     /// The block length `L`.
     pub fn block_len(&self) -> usize {
         self.len
@@ -358,6 +363,11 @@ impl StreamingAnalytic {
     /// The configuration it was built from.
     pub fn config(&self) -> &StreamingAnalyticConfig {
         &self.config
+    }
+
+    /// A zeroed output buffer for `len` input samples.
+    pub fn make_output_vec(&self, len: usize) -> Vec<Complex32> {
+        vec![Complex32::default(); len]
     }
 
     /// Latency in samples, `M`: output sample `n` describes input sample `n − M`.
