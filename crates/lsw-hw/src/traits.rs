@@ -80,7 +80,8 @@ impl BlockInfo {
         self.first_sample + self.len as u64
     }
 
-    /// The time of sample `first_sample` on the stream clock: `first_sample / rate`.
+    /// The time of sample number `sample` on a stream clock of `sample_rate` Hz
+    /// (`sample / sample_rate`, truncated to whole nanoseconds; zero for a zero rate).
     pub fn clock_time(sample: u64, sample_rate: u32) -> Duration {
         if sample_rate == 0 {
             return Duration::ZERO;

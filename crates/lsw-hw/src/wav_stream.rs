@@ -204,9 +204,11 @@ impl PartialWav {
 
     fn finish(&mut self) -> Result<PathBuf> {
         self.patch_header()?;
-        self.file
-            .sync_all()
-            .map_err(|e| HwError::io(&self.partial, e))?;
+        if self.durability == Durability::PowerLoss {
+            self.file
+                .sync_all()
+                .map_err(|e| HwError::io(&self.partial, e))?;
+        }
         std::fs::rename(&self.partial, &self.target).map_err(|e| HwError::io(&self.target, e))?;
         self.finished = true;
         Ok(self.target.clone())
@@ -303,8 +305,8 @@ impl WavSink {
         self.inner.patch_header()
     }
 
-    /// Completes the file: patches the header, syncs it to disk and renames
-    /// `NAME.partial` to `NAME`. Returns `NAME`.
+    /// Completes the file: patches the header (and, with [`Durability::PowerLoss`],
+    /// syncs it to disk), then renames `NAME.partial` to `NAME`. Returns `NAME`.
     ///
     /// # Errors
     /// [`HwError::Io`]; the `.partial` file is left in place then.
