@@ -298,6 +298,11 @@ impl MeanDetector {
     /// then not consumed.
     pub fn step(&mut self, score: f32) -> Result<Option<(Decision, Option<Event>)>> {
         check_probabilities(std::slice::from_ref(&score))?;
+        Ok(self.step_checked(score))
+    }
+
+    /// [`MeanDetector::step`] for a score already known to be in `[0, 1]`.
+    fn step_checked(&mut self, score: f32) -> Option<(Decision, Option<Event>)> {
         let n = self.ring.len();
         self.ring[self.head] = score;
         self.head = if self.head + 1 == n { 0 } else { self.head + 1 };
@@ -306,7 +311,7 @@ impl MeanDetector {
         }
         self.consumed += 1;
         if self.consumed != self.next_decision {
-            return Ok(None);
+            return None;
         }
         self.next_decision += self.config.hop_windows as u64;
         let mean = self.mean();
@@ -319,7 +324,7 @@ impl MeanDetector {
         };
         self.last_decision = Some(decision);
         let event = self.decide(&decision);
-        Ok(Some((decision, event)))
+        Some((decision, event))
     }
 
     /// Mean of the buffer in chronological order (oldest first); the buffer is full.
@@ -392,6 +397,16 @@ impl Detector for MeanDetector {
 
     fn check_block(&self, input: &[f32]) -> Result<()> {
         check_probabilities(input)
+    }
+
+    fn process(&mut self, input: &[f32], events: &mut dyn EventSink) -> Result<()> {
+        check_probabilities(input)?;
+        for &x in input {
+            if let Some((_, Some(e))) = self.step_checked(x) {
+                events.event(e);
+            }
+        }
+        Ok(())
     }
 
     fn reset(&mut self) {
