@@ -107,10 +107,9 @@ pub struct RecordStats {
 /// # std::fs::create_dir_all(&dir)?;
 /// let signal: Vec<f32> = (0..9_600).map(|i| (i as f32 * 0.1).sin()).collect();
 /// let recorder = MemoryRecorder::new(signal.clone(), 96_000, 960)?;
-/// let sink = WavSink::create(dir.join("take.wav"), 96_000)?;
+/// let mut sink = WavSink::create(dir.join("take.wav"), 96_000)?;
 /// let mut buf = vec![0.0f32; 960];
 /// let opts = RecordOptions { duration: Some(Duration::from_millis(50)), ..Default::default() };
-/// let mut sink = sink;
 /// let stats = record(recorder, &mut sink, &mut buf, &opts)?;
 /// assert_eq!(stats.samples, 4_800);
 /// let path = sink.finish()?;

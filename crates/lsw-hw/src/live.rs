@@ -35,9 +35,8 @@
 //! use lsw_hw::live::{LiveConfig, LiveRecorder};
 //! use lsw_hw::{record, RecordOptions, WavSink};
 //! let mut rec = LiveRecorder::open(&LiveConfig::default())?; // 96 kHz, default input
-//! let sink = WavSink::create("take.wav", 96_000)?;
+//! let mut sink = WavSink::create("take.wav", 96_000)?;
 //! let opts = RecordOptions { duration: Some(std::time::Duration::from_secs(10)), ..Default::default() };
-//! let mut sink = sink;
 //! let stats = record(&mut rec, &mut sink, &mut vec![0.0; 960], &opts)?;
 //! println!("{} samples, {} dropped, {} xruns", stats.samples, stats.dropped, rec.xruns());
 //! sink.finish()?;
