@@ -179,15 +179,17 @@ pub struct SelfReflector {
 /// The wrist and hand seen from the sensorised forearm.
 ///
 /// The forearm lies on the x axis from 0 to `link_length_m`; the elbow (joint 4,
-/// `q[3]`) bends the wrist by `q[3]` away from straight (towards folded at pi) in a
-/// plane rotated by the forearm roll (joint 5, `q[4]`); joint 6 (`q[5]`, straight at
-/// pi) bends the hand. The nearest of 16 points on wrist and hand gives the distance.
+/// `q[3]`) sits `elbow_offset_m` beside the axis at the forearm's end and bends the
+/// wrist by `q[3]` away from straight (towards folded back at pi) in a plane rotated by
+/// the forearm roll (joint 5, `q[4]`); joint 6 (`q[5]`, straight at pi) bends the hand.
+/// The nearest of 16 points on wrist and hand gives the distance.
 pub fn self_reflector(link: &LinkConfig, q: &Pose) -> SelfReflector {
     let l = link.link_length_m;
+    let e = link.elbow_offset_m;
     let theta = q[3];
     let (ct, st) = (theta.cos(), theta.sin());
     let wx = l + link.wrist_length_m * ct;
-    let wy = link.wrist_length_m * st;
+    let wy = e + link.wrist_length_m * st;
     let phi = theta + (q[5] - std::f64::consts::PI);
     let tx = wx + link.hand_length_m * phi.cos();
     let ty = wy + link.hand_length_m * phi.sin();
@@ -206,9 +208,9 @@ pub fn self_reflector(link: &LinkConfig, q: &Pose) -> SelfReflector {
         }
     };
     for i in 0..8 {
-        // The far half of the wrist (the near half is the elbow itself).
-        let s = 0.5 + 0.5 * f64::from(i) / 7.0;
-        consider(l + s * (wx - l), s * wy);
+        // The wrist beyond the elbow housing (the first fifth), then the hand.
+        let s = 0.2 + 0.8 * f64::from(i) / 7.0;
+        consider(l + s * (wx - l), e + s * (wy - e));
         let s = f64::from(i + 1) / 8.0;
         consider(wx + s * (tx - wx), wy + s * (ty - wy));
     }

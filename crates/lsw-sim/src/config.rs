@@ -73,6 +73,9 @@ pub struct LinkConfig {
     pub link_radius_m: f64,
     /// Position of the receiver piezo along the link from its proximal joint, m.
     pub receiver_at_m: f64,
+    /// Offset of the elbow joint from the forearm's axis, m: the wrist starts beside
+    /// the forearm, so a folded elbow lays the wrist parallel to it at this distance.
+    pub elbow_offset_m: f64,
     /// Length of the next link (wrist), m.
     pub wrist_length_m: f64,
     /// Length of the hand / gripper, m.
@@ -105,6 +108,7 @@ impl Default for LinkConfig {
             link_length_m: 0.42,
             link_radius_m: 0.04,
             receiver_at_m: 0.11,
+            elbow_offset_m: 0.10,
             wrist_length_m: 0.26,
             hand_length_m: 0.14,
             min_self_clearance_m: 0.02,
@@ -368,6 +372,7 @@ impl SimConfig {
         check_range("link.link_length_m", l.link_length_m, 0.05, 5.0)?;
         check_range("link.link_radius_m", l.link_radius_m, 0.0, 0.5)?;
         check_range("link.receiver_at_m", l.receiver_at_m, 0.0, l.link_length_m)?;
+        check_range("link.elbow_offset_m", l.elbow_offset_m, 0.0, 1.0)?;
         check_range("link.wrist_length_m", l.wrist_length_m, 0.01, 5.0)?;
         check_range("link.hand_length_m", l.hand_length_m, 0.0, 5.0)?;
         check_range(

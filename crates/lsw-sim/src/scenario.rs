@@ -149,6 +149,8 @@ pub const SWEEP_ANGLES_DEG: [f64; 6] = [0.0, 60.0, 120.0, 180.0, 240.0, 300.0];
 pub const SWEEP_POSITIONS_M: [f64; 5] = [0.0, 0.05, 0.10, 0.15, 0.20];
 /// The midpoint between the piezos, m from the receiver.
 pub const MIDPOINT_M: f64 = 0.10;
+/// Duration of a human-like approach is this factor times distance over peak speed.
+const HUMAN_TIME_FACTOR: f64 = 1.412_2;
 /// Length of a field-study recording, s.
 pub const FIELD_DURATION_S: f64 = 3.0;
 
@@ -479,8 +481,11 @@ pub fn scenario_trials(
                 for obj in &objects {
                     for k in 0..per_object {
                         let start = rng.random_range(0.25..0.5);
-                        let peak = rng.random_range(0.15..0.8);
                         let impact = rng.random_range(1.8..2.4);
+                        // At least fast enough to start after 0.15 s.
+                        let peak = rng
+                            .random_range(0.15_f64..0.8)
+                            .max(start * HUMAN_TIME_FACTOR / (impact - 0.15));
                         let hold = rng.random_range(0.1..0.4);
                         let retreat = rng.random_range(0.3..0.6);
                         let track = human_approach(start, peak, impact, hold, retreat)?;

@@ -367,6 +367,8 @@ pub struct Synth {
     gear: [Complex64; JOINTS],
     gear_rot: [Complex64; JOINTS],
     floor: f64,
+    /// The link response at the last frequency asked for.
+    response: (f64, Complex64),
 }
 
 impl Synth {
@@ -463,6 +465,7 @@ impl Synth {
             gear: [Complex64::new(1.0, 0.0); JOINTS],
             gear_rot: [Complex64::new(1.0, 0.0); JOINTS],
             floor: cfg.noise.floor_rms * day.floor,
+            response: (f64::NAN, Complex64::new(0.0, 0.0)),
         };
         s.cur = s.control(0.0);
         Ok(s)
@@ -508,7 +511,10 @@ impl Synth {
         let k = cfg.wavenumber(f);
         let mut link = self.base;
         if let Some(p) = &self.pose {
-            link *= link_response(cfg, f) * p.eval(&q);
+            if self.response.0 != f {
+                self.response = (f, link_response(cfg, f));
+            }
+            link *= self.response.1 * p.eval(&q);
         }
         // Standing-wave terms.
         let mut g = Complex64::new(0.0, 0.0);

@@ -1,0 +1,239 @@
+//! Errors, determinism, streaming and dataset output.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use lsw_hw::{Dataset, Recorder};
+use lsw_sim::scenario::{human_approach, stick_approach};
+use lsw_sim::spec::Excitation;
+use lsw_sim::{
+    scenario_trials, write_dataset, Scenario, ScenarioOptions, SimConfig, SimError, SimRecorder,
+    Simulator, TrialSpec,
+};
+use proptest::prelude::*;
+
+fn short(scenario: Scenario, seed: u64) -> TrialSpec {
+    let cfg = SimConfig::default();
+    let opt = ScenarioOptions {
+        trials: Some(1),
+        days: Some(1),
+        negatives_per_day: Some(1),
+        duration_s: Some(0.05),
+        ..ScenarioOptions::default()
+    };
+    let mut s = scenario_trials(&cfg, scenario, seed, &opt)
+        .unwrap()
+        .remove(0);
+    s.duration_s = s.duration_s.min(0.3);
+    s
+}
+
+#[test]
+fn scenario_names_round_trip_and_unknown_names_list_the_valid_ones() {
+    for (name, s) in Scenario::NAMES.iter().zip(Scenario::ALL) {
+        assert_eq!(name.parse::<Scenario>().unwrap(), s);
+        assert_eq!(s.to_string(), *name);
+    }
+    match "rod-retreet".parse::<Scenario>() {
+        Err(SimError::UnknownScenario { name, valid }) => {
+            assert_eq!(name, "rod-retreet");
+            for n in Scenario::NAMES {
+                assert!(valid.contains(n));
+            }
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn impossible_parameters_are_errors() {
+    let cfg = SimConfig::default();
+    // Negative speed.
+    let opt = ScenarioOptions {
+        stick_speed_m_s: -0.1,
+        ..ScenarioOptions::default()
+    };
+    assert!(matches!(
+        scenario_trials(&cfg, Scenario::AngleSweep, 1, &opt),
+        Err(SimError::InvalidParameter {
+            name: "stick_speed_m_s",
+            ..
+        })
+    ));
+    assert!(matches!(
+        stick_approach(0.3, -1.0, 0.0, 0.1),
+        Err(SimError::InvalidParameter { .. })
+    ));
+    // An impact that would need the approach to start before the recording.
+    assert!(matches!(
+        human_approach(0.5, 0.1, 0.5, 0.1, 0.1),
+        Err(SimError::InvalidTrack { .. })
+    ));
+    // A carrier above Nyquist, a sample rate below twice the carrier.
+    let opt = ScenarioOptions {
+        carrier_hz: Some(50_000.0),
+        ..ScenarioOptions::default()
+    };
+    assert!(matches!(
+        scenario_trials(&cfg, Scenario::RodRetreat, 1, &opt),
+        Err(SimError::AboveNyquist { .. })
+    ));
+    let low = SimConfig {
+        sample_rate: 32_000,
+        ..SimConfig::default()
+    };
+    assert!(matches!(
+        Simulator::new(low, 1),
+        Err(SimError::AboveNyquist { .. })
+    ));
+    // Unknown object and material, NaN and zero counts.
+    let sim = Simulator::new(cfg.clone(), 1).unwrap();
+    let mut spec = short(Scenario::FieldStaticArm, 1);
+    spec.obstacle.as_mut().unwrap().object = "teapot".into();
+    assert!(matches!(
+        sim.simulate_recording(&spec),
+        Err(SimError::UnknownObject { .. })
+    ));
+    let mut spec = short(Scenario::FieldStaticArm, 1);
+    spec.material = "unobtainium".into();
+    assert!(matches!(
+        sim.simulate_recording(&spec),
+        Err(SimError::UnknownMaterial { .. })
+    ));
+    let mut spec = short(Scenario::FieldStaticArm, 1);
+    spec.excitation = Excitation::Tone { freq_hz: f64::NAN };
+    assert!(sim.simulate_recording(&spec).is_err());
+    let opt = ScenarioOptions {
+        trials: Some(0),
+        ..ScenarioOptions::default()
+    };
+    assert!(scenario_trials(&cfg, Scenario::AngleSweep, 1, &opt).is_err());
+    let bad = SimConfig {
+        control_rate_hz: f64::INFINITY,
+        ..SimConfig::default()
+    };
+    assert!(bad.validate().is_err());
+}
+
+#[test]
+fn a_seed_determines_everything_and_trials_are_independent() {
+    let cfg = SimConfig::default();
+    let opt = ScenarioOptions {
+        trials: Some(1),
+        days: Some(2),
+        negatives_per_day: Some(1),
+        ..ScenarioOptions::default()
+    };
+    let a = scenario_trials(&cfg, Scenario::FieldMovingArm, 8, &opt).unwrap();
+    let b = scenario_trials(&cfg, Scenario::FieldMovingArm, 8, &opt).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.len(), 2 * (24 + 1));
+    let c = scenario_trials(&cfg, Scenario::FieldMovingArm, 9, &opt).unwrap();
+    assert_ne!(a, c);
+    let mut spec = a[30].clone();
+    spec.duration_s = 0.2;
+    let s1 = Simulator::new(cfg.clone(), 8).unwrap();
+    let r1 = s1.simulate_recording(&spec).unwrap();
+    // A fresh simulator, after simulating another trial first: the same samples.
+    let s2 = Simulator::new(cfg.clone(), 8).unwrap();
+    let mut other = a[3].clone();
+    other.duration_s = 0.1;
+    s2.simulate_recording(&other).unwrap();
+    let r2 = s2.simulate_recording(&spec).unwrap();
+    assert_eq!(r1, r2);
+    let r3 = Simulator::new(cfg, 99)
+        .unwrap()
+        .simulate_recording(&spec)
+        .unwrap();
+    assert_ne!(r1.samples, r3.samples);
+    assert!(r1.samples.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    /// Streaming through the Recorder gives the same samples for any block sizes.
+    #[test]
+    fn recorder_blocks_match_the_whole_recording(sizes in proptest::collection::vec(1usize..3000, 1..8), seed in 0u64..1000) {
+        let spec = short(Scenario::FieldMovingArm, seed);
+        let sim = Simulator::new(SimConfig::default(), seed).unwrap();
+        let whole = sim.simulate_recording(&spec).unwrap().samples;
+        let mut rec = SimRecorder::new(&sim, &spec).unwrap();
+        let mut got = Vec::new();
+        let mut buf = vec![0.0_f32; 3000];
+        let mut next = 0u64;
+        for (seq, n) in sizes.iter().cycle().enumerate() {
+            let info = rec.read(&mut buf[..*n]).unwrap();
+            prop_assert_eq!(info.sequence, seq as u64);
+            prop_assert_eq!(info.first_sample, next);
+            prop_assert_eq!(info.dropped, 0);
+            if info.is_end() {
+                break;
+            }
+            next += info.len as u64;
+            got.extend_from_slice(&buf[..info.len]);
+        }
+        prop_assert_eq!(got, whole);
+    }
+
+    /// The obstacle's ground truth agrees with its track: contact at the impact time.
+    #[test]
+    fn impact_time_is_where_the_track_reaches_the_surface(seed in 0u64..500) {
+        let cfg = SimConfig::default();
+        let opt = ScenarioOptions { trials: Some(1), days: Some(1), negatives_per_day: Some(1), ..ScenarioOptions::default() };
+        let specs = scenario_trials(&cfg, Scenario::FieldStaticArm, seed, &opt).unwrap();
+        let sim = Simulator::new(cfg, seed).unwrap();
+        for spec in specs.iter().take(3) {
+            let g = sim.ground_truth(spec).unwrap();
+            let t = g.impact_time_s.unwrap();
+            let track = &spec.obstacle.as_ref().unwrap().track;
+            prop_assert!(track.distance(t - 1e-3) > 0.0);
+            prop_assert!(track.distance(t + 1e-6) <= 1e-9);
+            prop_assert!(t > 0.5 && t < g.duration_s);
+            prop_assert!(g.speed_m_s.unwrap() > 0.0);
+        }
+    }
+}
+
+#[test]
+fn datasets_open_with_lsw_hw_and_keep_their_ground_truth() {
+    let dir = std::env::temp_dir().join(format!("lsw-sim-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = SimConfig::default();
+    let opt = ScenarioOptions {
+        trials: Some(1),
+        days: Some(1),
+        negatives_per_day: Some(2),
+        ..ScenarioOptions::default()
+    };
+    let mut calls = 0;
+    let ds = write_dataset(
+        &cfg,
+        Scenario::FieldMovingArmStaticObject,
+        5,
+        &dir,
+        &opt,
+        |_, _| calls += 1,
+    )
+    .unwrap();
+    assert_eq!(ds.len(), 3);
+    assert_eq!(calls, 3);
+    let reopened = Dataset::open(&dir).unwrap();
+    let pos: Vec<_> = reopened
+        .recordings()
+        .iter()
+        .filter(|m| m.is_positive())
+        .collect();
+    assert_eq!(pos.len(), 1);
+    let m = pos[0];
+    assert_eq!(m.object.as_deref(), Some("cardboard-box"));
+    assert_eq!(m.day, 1);
+    let track = reopened.load_track(m).unwrap().unwrap();
+    let at_impact = track
+        .iter()
+        .find(|p| p.time_s >= m.impact_time_s.unwrap())
+        .unwrap();
+    assert!(at_impact.distance_m < 0.01);
+    assert_eq!(reopened.load_samples(m).unwrap().len(), 3 * 96_000);
+    assert!(dir.join("simulation.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,150 @@
+//! Writes a simulated dataset (mono WAVs, `manifest.json`, track CSVs,
+//! `simulation.json`) for one of the rig simulator's scenarios.
+//!
+//! ```text
+//! cargo run --release --example simulate -- --scenario NAME --seed N --out DIR \
+//!     [--carrier HZ] [--trials K] [--days D] [--negatives N]
+//! ```
+
+use std::process::ExitCode;
+
+use anyhow::{anyhow, bail, Context, Result};
+use lsw_sim::{write_dataset, Scenario, ScenarioOptions, SimConfig};
+
+const USAGE: &str = "\
+simulate: write a simulated AuraSense dataset
+
+USAGE:
+    cargo run --release --example simulate -- --scenario NAME --seed N --out DIR [OPTIONS]
+
+REQUIRED:
+    --scenario NAME   one of the scenarios listed below
+    --seed N          seed of the simulation (same seed, same dataset)
+    --out DIR         output folder (created if missing)
+
+OPTIONS:
+    --carrier HZ      carrier frequency (default 20000 on the aluminium pipe, 19000 elsewhere)
+    --trials K        trials per condition / object (scenario default otherwise)
+    --days D          recording days (field studies; default 2)
+    --negatives N     negative recordings per day (field studies)
+    --duration S      length of arm-noise / sweep recordings, s
+    -h, --help        this text
+";
+
+struct Args {
+    scenario: Scenario,
+    seed: u64,
+    out: String,
+    opt: ScenarioOptions,
+}
+
+fn value<'a>(it: &mut impl Iterator<Item = &'a String>, flag: &str) -> Result<&'a String> {
+    it.next().ok_or_else(|| anyhow!("{flag} needs a value"))
+}
+
+fn parse(args: &[String]) -> Result<Option<Args>> {
+    let mut scenario = None;
+    let mut seed = None;
+    let mut out = None;
+    let mut opt = ScenarioOptions::default();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "-h" | "--help" => return Ok(None),
+            "--scenario" => scenario = Some(value(&mut it, a)?.parse::<Scenario>()?),
+            "--seed" => {
+                let v = value(&mut it, a)?;
+                seed = Some(
+                    v.parse::<u64>()
+                        .with_context(|| format!("--seed {v}: not a non-negative integer"))?,
+                );
+            }
+            "--out" => out = Some(value(&mut it, a)?.clone()),
+            "--carrier" => {
+                let v = value(&mut it, a)?;
+                opt.carrier_hz = Some(
+                    v.parse()
+                        .with_context(|| format!("--carrier {v}: not a number"))?,
+                );
+            }
+            "--trials" => {
+                let v = value(&mut it, a)?;
+                opt.trials = Some(
+                    v.parse()
+                        .with_context(|| format!("--trials {v}: not a count"))?,
+                );
+            }
+            "--days" => {
+                let v = value(&mut it, a)?;
+                opt.days = Some(
+                    v.parse()
+                        .with_context(|| format!("--days {v}: not a count"))?,
+                );
+            }
+            "--negatives" => {
+                let v = value(&mut it, a)?;
+                opt.negatives_per_day = Some(
+                    v.parse()
+                        .with_context(|| format!("--negatives {v}: not a count"))?,
+                );
+            }
+            "--duration" => {
+                let v = value(&mut it, a)?;
+                opt.duration_s = Some(
+                    v.parse()
+                        .with_context(|| format!("--duration {v}: not a number"))?,
+                );
+            }
+            other => bail!("unknown argument `{other}` (see --help)"),
+        }
+    }
+    let scenario = scenario.ok_or_else(|| anyhow!("--scenario is required (see --help)"))?;
+    let seed = seed.ok_or_else(|| anyhow!("--seed is required (see --help)"))?;
+    let out = out.ok_or_else(|| anyhow!("--out is required (see --help)"))?;
+    Ok(Some(Args {
+        scenario,
+        seed,
+        out,
+        opt,
+    }))
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let Some(a) = parse(args)? else {
+        print!(
+            "{USAGE}\nSCENARIOS:\n    {}\n",
+            Scenario::NAMES.join("\n    ")
+        );
+        return Ok(());
+    };
+    let cfg = SimConfig::default();
+    let mut last = 0;
+    let ds = write_dataset(&cfg, a.scenario, a.seed, &a.out, &a.opt, |done, total| {
+        let pct = done * 100 / total.max(1);
+        if pct >= last + 10 || done == total {
+            last = pct;
+            eprintln!("{done}/{total} recordings");
+        }
+    })
+    .with_context(|| format!("simulating `{}` into {}", a.scenario, a.out))?;
+    let positives = ds.recordings().iter().filter(|m| m.is_positive()).count();
+    println!(
+        "wrote {} recordings ({} with an impact, {} negatives or noise) to {}",
+        ds.len(),
+        positives,
+        ds.len() - positives,
+        a.out
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
