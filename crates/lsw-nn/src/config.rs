@@ -1,0 +1,499 @@
+//! Configurations of the CNN and its training, with the paper's values as defaults.
+//!
+//! Units: sample counts are samples of the 96 kHz analytic signal; frequencies in Hz.
+//! The paper (section IV-B and V) fixes: 960-sample windows (0.01 s at 96 kHz) normalised
+//! over 0.3 s, 7 Conv1d layers with kernel 7, 256 channels, stride 2, batch norm, ReLU, a
+//! linear head, softmax cross-entropy, Adam at learning rate 1e-5, batches of 16 positive
+//! and 16 negative windows.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{NnError, Result};
+
+/// Sample rate of the paper's recorder, Hz.
+pub const PAPER_SAMPLE_RATE_HZ: f64 = 96_000.0;
+/// The paper's excitation tone, Hz.
+pub const PAPER_CARRIER_HZ: f64 = 19_000.0;
+/// Classifier window: 0.01 s at 96 kHz.
+pub const PAPER_WINDOW: usize = 960;
+/// Normalisation context: 0.3 s at 96 kHz.
+pub const PAPER_CONTEXT: usize = 28_800;
+/// Number of convolution layers.
+pub const PAPER_LAYERS: usize = 7;
+/// Hidden channels of every convolution.
+pub const PAPER_CHANNELS: usize = 256;
+/// Convolution kernel length.
+pub const PAPER_KERNEL: usize = 7;
+/// Convolution stride.
+pub const PAPER_STRIDE: usize = 2;
+/// Zero padding on each side of every convolution ("same"-style for kernel 7).
+pub const PAPER_PADDING: usize = 3;
+/// Adam learning rate.
+pub const PAPER_LEARNING_RATE: f64 = 1e-5;
+/// Positive windows per batch.
+pub const PAPER_POSITIVES_PER_BATCH: usize = 16;
+/// Negative windows per batch.
+pub const PAPER_NEGATIVES_PER_BATCH: usize = 16;
+
+/// One input channel of the network, derived from the analytic signal.
+///
+/// Each channel is z-scored over the trailing normalisation context (see
+/// [`crate::features`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Feature {
+    /// The envelope `|z[n]|` of the analytic signal.
+    Envelope,
+    /// The carrier-removed, unwrapped phase `psi[n]` in radians:
+    /// `psi[n] = psi[n-1] + wrap(phi[n] - phi[n-1] - 2 pi f_c / f_s)`, `psi[0] = 0`.
+    PhaseDeviation,
+}
+
+/// Which preset to start from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The paper's network and optimiser settings.
+    Paper,
+    /// A narrow network (32 channels) with a larger learning rate for quick CPU runs.
+    Fast,
+}
+
+impl Preset {
+    /// The network configuration of this preset.
+    pub fn cnn(self) -> CnnConfig {
+        match self {
+            Self::Paper => CnnConfig::paper(),
+            Self::Fast => CnnConfig::fast(),
+        }
+    }
+
+    /// The training configuration of this preset.
+    pub fn train(self) -> TrainConfig {
+        match self {
+            Self::Paper => TrainConfig::paper(),
+            Self::Fast => TrainConfig::fast(),
+        }
+    }
+}
+
+impl std::str::FromStr for Preset {
+    type Err = NnError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "fast" => Ok(Self::Fast),
+            _ => Err(NnError::invalid(
+                "preset",
+                f64::NAN,
+                format!("unknown preset {s:?} (expected \"paper\" or \"fast\")"),
+            )),
+        }
+    }
+}
+
+/// The network and its input features.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CnnConfig {
+    /// Sample rate of the analytic signal, Hz (96 000).
+    pub sample_rate_hz: f64,
+    /// Excitation frequency removed from the phase, Hz (19 000). Use 0 when the phase
+    /// passed in is already baseband.
+    pub carrier_hz: f64,
+    /// Input channels, in this order (envelope, phase deviation).
+    pub features: Vec<Feature>,
+    /// Window length in samples (960 = 0.01 s).
+    pub window: usize,
+    /// Normalisation context in samples (28 800 = 0.3 s), the trailing samples ending with
+    /// the window's last sample; must be at least `window`.
+    pub context: usize,
+    /// Added to the context standard deviation before dividing (in the channel's units).
+    pub norm_eps: f64,
+    /// Number of Conv1d + batch norm + ReLU blocks (7).
+    pub layers: usize,
+    /// Output channels of every convolution (256).
+    pub channels: usize,
+    /// Kernel length (7).
+    pub kernel: usize,
+    /// Stride of every convolution (2).
+    pub stride: usize,
+    /// Zero padding on each side (3).
+    pub padding: usize,
+    /// Batch-norm epsilon added to the variance (1e-5).
+    pub bn_eps: f64,
+    /// Batch-norm running-statistics momentum: `r = (1 - m) r + m batch` (0.1).
+    pub bn_momentum: f64,
+}
+
+impl Default for CnnConfig {
+    fn default() -> Self {
+        Self {
+            sample_rate_hz: PAPER_SAMPLE_RATE_HZ,
+            carrier_hz: PAPER_CARRIER_HZ,
+            features: vec![Feature::Envelope, Feature::PhaseDeviation],
+            window: PAPER_WINDOW,
+            context: PAPER_CONTEXT,
+            norm_eps: 1e-8,
+            layers: PAPER_LAYERS,
+            channels: PAPER_CHANNELS,
+            kernel: PAPER_KERNEL,
+            stride: PAPER_STRIDE,
+            padding: PAPER_PADDING,
+            bn_eps: 1e-5,
+            bn_momentum: 0.1,
+        }
+    }
+}
+
+impl CnnConfig {
+    /// The paper's network (same as `Default`).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// A narrow 7-layer network with 32 channels for quick CPU runs.
+    pub fn fast() -> Self {
+        Self {
+            channels: 32,
+            ..Self::default()
+        }
+    }
+
+    /// Number of input channels.
+    pub fn in_channels(&self) -> usize {
+        self.features.len()
+    }
+
+    /// Output length of every convolution, first to last:
+    /// `L_out = (L_in + 2 padding - kernel) / stride + 1` (integer division).
+    ///
+    /// # Errors
+    /// [`NnError::LayerTooShort`] when a layer's input is shorter than the padded kernel.
+    pub fn layer_lengths(&self) -> Result<Vec<usize>> {
+        let mut out = Vec::with_capacity(self.layers);
+        let mut len = self.window;
+        for layer in 1..=self.layers {
+            let padded = len + 2 * self.padding;
+            if padded < self.kernel || self.stride == 0 {
+                return Err(NnError::LayerTooShort {
+                    layer,
+                    input_len: len,
+                    kernel: self.kernel,
+                    stride: self.stride,
+                    padding: self.padding,
+                });
+            }
+            len = (padded - self.kernel) / self.stride + 1;
+            out.push(len);
+        }
+        Ok(out)
+    }
+
+    /// Input width of the linear head: `channels * L_last`.
+    ///
+    /// # Errors
+    /// As [`CnnConfig::layer_lengths`].
+    pub fn head_inputs(&self) -> Result<usize> {
+        let lens = self.layer_lengths()?;
+        Ok(self.channels * lens.last().copied().unwrap_or(self.window))
+    }
+
+    /// Check every field.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`] or [`NnError::LayerTooShort`].
+    pub fn validate(&self) -> Result<()> {
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return Err(NnError::invalid(
+                "sample_rate_hz",
+                self.sample_rate_hz,
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.carrier_hz.is_finite()
+            && self.carrier_hz >= 0.0
+            && self.carrier_hz < self.sample_rate_hz / 2.0)
+        {
+            return Err(NnError::invalid(
+                "carrier_hz",
+                self.carrier_hz,
+                "must be in [0, sample_rate_hz / 2)",
+            ));
+        }
+        if self.features.is_empty() {
+            return Err(NnError::invalid(
+                "features",
+                0.0,
+                "need at least one input feature",
+            ));
+        }
+        for (i, f) in self.features.iter().enumerate() {
+            if self.features[..i].contains(f) {
+                return Err(NnError::invalid(
+                    "features",
+                    i as f64,
+                    format!("duplicate feature {f:?}"),
+                ));
+            }
+        }
+        if self.window == 0 {
+            return Err(NnError::invalid("window", 0.0, "must be >= 1"));
+        }
+        if self.context < self.window {
+            return Err(NnError::invalid(
+                "context",
+                self.context as f64,
+                format!("must be >= window ({})", self.window),
+            ));
+        }
+        if !(self.norm_eps.is_finite() && self.norm_eps >= 0.0) {
+            return Err(NnError::invalid(
+                "norm_eps",
+                self.norm_eps,
+                "must be finite and >= 0",
+            ));
+        }
+        if self.layers == 0 {
+            return Err(NnError::invalid("layers", 0.0, "must be >= 1"));
+        }
+        if self.channels == 0 {
+            return Err(NnError::invalid("channels", 0.0, "must be >= 1"));
+        }
+        if self.kernel == 0 {
+            return Err(NnError::invalid("kernel", 0.0, "must be >= 1"));
+        }
+        if self.stride == 0 {
+            return Err(NnError::invalid("stride", 0.0, "must be >= 1"));
+        }
+        if self.padding >= self.kernel {
+            return Err(NnError::invalid(
+                "padding",
+                self.padding as f64,
+                format!("must be < kernel ({})", self.kernel),
+            ));
+        }
+        if !(self.bn_eps.is_finite() && self.bn_eps > 0.0) {
+            return Err(NnError::invalid(
+                "bn_eps",
+                self.bn_eps,
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.bn_momentum.is_finite() && self.bn_momentum > 0.0 && self.bn_momentum <= 1.0) {
+            return Err(NnError::invalid(
+                "bn_momentum",
+                self.bn_momentum,
+                "must be in (0, 1]",
+            ));
+        }
+        self.layer_lengths()?;
+        Ok(())
+    }
+}
+
+/// Training settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Adam learning rate (paper: 1e-5).
+    pub learning_rate: f64,
+    /// Adam beta1 (0.9).
+    pub beta1: f64,
+    /// Adam beta2 (0.999).
+    pub beta2: f64,
+    /// Adam epsilon (1e-8).
+    pub adam_eps: f64,
+    /// Decoupled weight decay (0: plain Adam as in the paper).
+    pub weight_decay: f64,
+    /// Positive windows per batch (16).
+    pub positives_per_batch: usize,
+    /// Negative windows per batch (16).
+    pub negatives_per_batch: usize,
+    /// Optimiser steps per epoch.
+    pub steps_per_epoch: usize,
+    /// Upper bound on epochs.
+    pub max_epochs: usize,
+    /// Early stopping: stop after this many epochs without a validation-loss improvement
+    /// larger than `min_delta`.
+    pub patience: usize,
+    /// Smallest validation-loss decrease that counts as an improvement.
+    pub min_delta: f64,
+    /// Seed of weight initialisation and batch sampling.
+    pub seed: u64,
+    /// Validation uses windows every `val_hop` samples of each validation sequence.
+    pub val_hop: usize,
+    /// At most this many validation windows (a seeded subsample if there are more).
+    pub max_val_windows: usize,
+    /// Show a progress bar (hidden anyway when stderr is not a terminal).
+    pub progress: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            learning_rate: PAPER_LEARNING_RATE,
+            beta1: 0.9,
+            beta2: 0.999,
+            adam_eps: 1e-8,
+            weight_decay: 0.0,
+            positives_per_batch: PAPER_POSITIVES_PER_BATCH,
+            negatives_per_batch: PAPER_NEGATIVES_PER_BATCH,
+            steps_per_epoch: 500,
+            max_epochs: 100,
+            patience: 5,
+            min_delta: 0.0,
+            seed: 0,
+            val_hop: PAPER_WINDOW,
+            max_val_windows: 4096,
+            progress: true,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The paper's optimiser settings (same as `Default`).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// Settings for the [`CnnConfig::fast`] network: learning rate 1e-3, shorter epochs.
+    pub fn fast() -> Self {
+        Self {
+            learning_rate: 1e-3,
+            steps_per_epoch: 100,
+            max_epochs: 30,
+            patience: 4,
+            max_val_windows: 2048,
+            ..Self::default()
+        }
+    }
+
+    /// Check every field.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`].
+    pub fn validate(&self) -> Result<()> {
+        let pos_finite = |name, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(NnError::invalid(name, v, "must be finite and > 0"))
+            }
+        };
+        pos_finite("learning_rate", self.learning_rate)?;
+        pos_finite("adam_eps", self.adam_eps)?;
+        for (name, b) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            if !(b.is_finite() && (0.0..1.0).contains(&b)) {
+                return Err(NnError::invalid(name, b, "must be in [0, 1)"));
+            }
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(NnError::invalid(
+                "weight_decay",
+                self.weight_decay,
+                "must be finite and >= 0",
+            ));
+        }
+        if !(self.min_delta.is_finite() && self.min_delta >= 0.0) {
+            return Err(NnError::invalid(
+                "min_delta",
+                self.min_delta,
+                "must be finite and >= 0",
+            ));
+        }
+        for (name, v) in [
+            ("positives_per_batch", self.positives_per_batch),
+            ("negatives_per_batch", self.negatives_per_batch),
+            ("steps_per_epoch", self.steps_per_epoch),
+            ("max_epochs", self.max_epochs),
+            ("val_hop", self.val_hop),
+            ("max_val_windows", self.max_val_windows),
+        ] {
+            if v == 0 {
+                return Err(NnError::invalid(name, 0.0, "must be >= 1"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_lengths_match_closed_form() {
+        let c = CnnConfig::paper();
+        c.validate().unwrap();
+        assert_eq!(
+            c.layer_lengths().unwrap(),
+            vec![480, 240, 120, 60, 30, 15, 8]
+        );
+        assert_eq!(c.head_inputs().unwrap(), 256 * 8);
+        assert_eq!(c.in_channels(), 2);
+    }
+
+    #[test]
+    fn invalid_configs_are_typed_errors() {
+        let too_deep = CnnConfig {
+            window: 4,
+            layers: 7,
+            kernel: 7,
+            padding: 0,
+            ..CnnConfig::paper()
+        };
+        assert!(matches!(
+            too_deep.validate(),
+            Err(NnError::LayerTooShort { layer: 1, .. })
+        ));
+        let no_ch = CnnConfig {
+            channels: 0,
+            ..CnnConfig::paper()
+        };
+        assert!(matches!(
+            no_ch.validate(),
+            Err(NnError::InvalidConfig {
+                name: "channels",
+                ..
+            })
+        ));
+        let ctx = CnnConfig {
+            context: 10,
+            ..CnnConfig::paper()
+        };
+        assert!(matches!(
+            ctx.validate(),
+            Err(NnError::InvalidConfig {
+                name: "context",
+                ..
+            })
+        ));
+        let dup = CnnConfig {
+            features: vec![Feature::Envelope, Feature::Envelope],
+            ..CnnConfig::paper()
+        };
+        assert!(dup.validate().is_err());
+        let lr = TrainConfig {
+            learning_rate: f64::NAN,
+            ..TrainConfig::paper()
+        };
+        assert!(lr.validate().is_err());
+        assert_eq!(TrainConfig::paper().learning_rate, 1e-5);
+    }
+
+    #[test]
+    fn serde_defaults_and_unknown_fields() {
+        let c: CnnConfig = serde_json::from_str(r#"{"channels": 8}"#).unwrap();
+        assert_eq!(
+            c,
+            CnnConfig {
+                channels: 8,
+                ..CnnConfig::paper()
+            }
+        );
+        assert!(serde_json::from_str::<CnnConfig>(r#"{"chanels": 8}"#).is_err());
+        assert_eq!("fast".parse::<Preset>().unwrap().cnn(), CnnConfig::fast());
+    }
+}

@@ -1,0 +1,158 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+/// Errors of lsw-nn: invalid configurations and inputs, checkpoint problems, and failures
+/// reported by candle.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NnError {
+    /// A configuration value is out of range.
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidConfig {
+        /// The field name.
+        name: &'static str,
+        /// The offending value (as f64 for reporting).
+        value: f64,
+        /// Why it is invalid.
+        reason: String,
+    },
+    /// A network whose feature map would shrink below one sample.
+    #[error("layer {layer}: input length {input_len} is too short for kernel {kernel}, stride {stride}, padding {padding}")]
+    LayerTooShort {
+        /// 1-based layer index.
+        layer: usize,
+        /// The length entering that layer.
+        input_len: usize,
+        /// Kernel size.
+        kernel: usize,
+        /// Stride.
+        stride: usize,
+        /// Padding on each side.
+        padding: usize,
+    },
+    /// A slice has the wrong length.
+    #[error("{name}: expected length {expected}, got {got}")]
+    LengthMismatch {
+        /// Which argument.
+        name: &'static str,
+        /// The expected length.
+        expected: usize,
+        /// The length that was passed.
+        got: usize,
+    },
+    /// An input value is NaN or infinite.
+    #[error("{name}: non-finite value {value} at index {index}")]
+    NonFinite {
+        /// Which argument.
+        name: &'static str,
+        /// Index of the first non-finite value.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// Training or evaluation data are unusable (for example no window fits).
+    #[error("invalid data: {reason}")]
+    InvalidData {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A checkpoint is missing, corrupted or does not match the model.
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An I/O error on a file.
+    #[error("I/O error on {path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A JSON (de)serialisation error.
+    #[error("JSON error on {path}: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// An error from candle.
+    #[error("candle: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// Training diverged (a NaN or infinite loss).
+    #[error("training diverged at step {step}: loss {loss}")]
+    Diverged {
+        /// The optimiser step.
+        step: usize,
+        /// The loss value.
+        loss: f64,
+    },
+}
+
+/// Result alias of lsw-nn.
+pub type Result<T, E = NnError> = std::result::Result<T, E>;
+
+impl NnError {
+    /// An [`NnError::InvalidConfig`].
+    pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
+        Self::InvalidConfig {
+            name,
+            value,
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`NnError::Checkpoint`].
+    pub fn checkpoint(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        Self::Checkpoint {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`NnError::Io`].
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// Check that every value is finite.
+///
+/// # Errors
+/// [`NnError::NonFinite`] naming the first offending index.
+pub fn check_finite(name: &'static str, x: &[f32]) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(NnError::NonFinite {
+            name,
+            index,
+            value: f64::from(x[index]),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Check a slice length.
+///
+/// # Errors
+/// [`NnError::LengthMismatch`] when `got != expected`.
+pub fn check_len(name: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(NnError::LengthMismatch {
+            name,
+            expected,
+            got,
+        })
+    }
+}

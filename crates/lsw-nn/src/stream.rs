@@ -1,0 +1,177 @@
+//! Streaming inference: envelope + phase samples in, one p(obstacle) per 960-sample
+//! window out.
+//!
+//! The normalisation context is **causal, the trailing 0.3 s**: a window ending at sample
+//! `n` (inclusive) is z-scored with the mean and standard deviation of samples
+//! `n - C + 1 ..= n` (C = 28 800), exactly as [`crate::features::FeatureSeries::write_window`]
+//! does offline. Windows end every `window` samples (hop = window, non-overlapping), the
+//! first one at sample `C - 1` (after the first 0.3 s); before that nothing is emitted.
+//!
+//! The raw channels live in a preallocated ring buffer of `C` samples per channel (f64);
+//! finished windows are staged in a preallocated batch buffer and scored together at the
+//! end of each `process` call (or when the batch buffer is full). Nothing in this module
+//! allocates per block; candle's forward pass allocates its own tensors.
+
+use crate::config::Feature;
+use crate::error::{check_finite, check_len, NnError, Result};
+use crate::features::{normalise_channel, PhaseDemod};
+use crate::model::CnnModel;
+
+/// Windows staged before a forward pass.
+pub const DEFAULT_MAX_BATCH: usize = 32;
+
+/// Streaming scorer owning a (cheaply cloned) model.
+#[derive(Debug)]
+pub struct StreamScorer {
+    model: CnnModel,
+    demod: PhaseDemod,
+    rings: Vec<Vec<f64>>,
+    /// Next write position in the rings.
+    pos: usize,
+    /// Samples pushed since `reset`.
+    seen: u64,
+    batch: Vec<f32>,
+    staged: usize,
+    max_batch: usize,
+    scratch: Vec<f32>,
+}
+
+impl StreamScorer {
+    /// A scorer for `model` that stages up to [`DEFAULT_MAX_BATCH`] windows per forward.
+    ///
+    /// # Errors
+    /// An invalid model config.
+    pub fn new(model: &CnnModel) -> Result<Self> {
+        Self::with_max_batch(model, DEFAULT_MAX_BATCH)
+    }
+
+    /// As [`StreamScorer::new`] with a given batch limit (>= 1).
+    ///
+    /// # Errors
+    /// `max_batch == 0` or an invalid model config.
+    pub fn with_max_batch(model: &CnnModel, max_batch: usize) -> Result<Self> {
+        let cfg = model.config();
+        cfg.validate()?;
+        if max_batch == 0 {
+            return Err(NnError::invalid("max_batch", 0.0, "must be >= 1"));
+        }
+        Ok(Self {
+            model: model.clone(),
+            demod: PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz),
+            rings: vec![vec![0.0; cfg.context]; cfg.in_channels()],
+            pos: 0,
+            seen: 0,
+            batch: vec![0.0; max_batch * model.window_len()],
+            staged: 0,
+            max_batch,
+            scratch: vec![0.0; max_batch],
+        })
+    }
+
+    /// Upper bound on the windows one call with `block_len` samples can finish: size
+    /// the `probs` buffer with it.
+    pub fn max_outputs(&self, block_len: usize) -> usize {
+        block_len / self.model.config().window + 1
+    }
+
+    /// Samples pushed since construction or [`StreamScorer::reset`].
+    pub fn samples_seen(&self) -> u64 {
+        self.seen
+    }
+
+    /// The model.
+    pub fn model(&self) -> &CnnModel {
+        &self.model
+    }
+
+    /// Push a block of envelope and phase samples (equal lengths, any block size) and
+    /// write the p(obstacle) of every window finished in this block, in order, to the
+    /// start of `probs`. Returns how many were written.
+    ///
+    /// # Errors
+    /// Unequal lengths, non-finite samples (nothing is consumed then), `probs` shorter than
+    /// the number of finished windows (see [`StreamScorer::max_outputs`]), candle errors.
+    pub fn process(&mut self, envelope: &[f32], phase: &[f32], probs: &mut [f32]) -> Result<usize> {
+        check_len("phase", envelope.len(), phase.len())?;
+        check_finite("envelope", envelope)?;
+        check_finite("phase", phase)?;
+        let (window, context) = (
+            self.model.config().window as u64,
+            self.model.config().context as u64,
+        );
+        // Windows this block finishes: ends e (count of samples) with e >= C, (e - C) % W == 0.
+        let finished = |seen: u64| {
+            if seen < context {
+                0
+            } else {
+                (seen - context) / window + 1
+            }
+        };
+        let need = (finished(self.seen + envelope.len() as u64) - finished(self.seen)) as usize;
+        if probs.len() < need {
+            return Err(NnError::LengthMismatch {
+                name: "probs",
+                expected: need,
+                got: probs.len(),
+            });
+        }
+        let mut written = 0;
+        let features = self.model.config().features.clone();
+        for (&a, &p) in envelope.iter().zip(phase) {
+            let psi = self.demod.push(f64::from(p));
+            for (ring, f) in self.rings.iter_mut().zip(&features) {
+                ring[self.pos] = match f {
+                    Feature::Envelope => f64::from(a),
+                    Feature::PhaseDeviation => psi,
+                };
+            }
+            self.pos = (self.pos + 1) % context as usize;
+            self.seen += 1;
+            if self.seen >= context && (self.seen - context) % window == 0 {
+                self.stage();
+                if self.staged == self.max_batch {
+                    written += self.flush(&mut probs[written..])?;
+                }
+            }
+        }
+        written += self.flush(&mut probs[written..])?;
+        Ok(written)
+    }
+
+    /// Normalise the window that just ended into the next batch slot.
+    fn stage(&mut self) {
+        let cfg = self.model.config();
+        let wl = self.model.window_len();
+        let slot = &mut self.batch[self.staged * wl..(self.staged + 1) * wl];
+        for (ring, out) in self.rings.iter().zip(slot.chunks_exact_mut(cfg.window)) {
+            // Oldest sample is at `pos` (the ring is full when a window is staged).
+            let (newer, older) = ring.split_at(self.pos);
+            normalise_channel(older, newer, cfg.norm_eps, out);
+        }
+        self.staged += 1;
+    }
+
+    fn flush(&mut self, probs: &mut [f32]) -> Result<usize> {
+        let n = self.staged;
+        if n == 0 {
+            return Ok(0);
+        }
+        self.staged = 0;
+        let wl = self.model.window_len();
+        self.model
+            .score_windows_into(&self.batch[..n * wl], &mut self.scratch[..n])?;
+        probs[..n].copy_from_slice(&self.scratch[..n]);
+        Ok(n)
+    }
+
+    /// Forget all history: the next window ends `C` samples after this call.
+    pub fn reset(&mut self) {
+        self.demod.reset();
+        for r in &mut self.rings {
+            r.fill(0.0);
+        }
+        self.pos = 0;
+        self.seen = 0;
+        self.staged = 0;
+    }
+}

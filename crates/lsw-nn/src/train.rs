@@ -1,0 +1,520 @@
+//! Training: random balanced batches, Adam, validation each epoch, early stopping,
+//! checkpoints and resume.
+//!
+//! **Data.** A [`LabeledSequence`] is a recording ([`FeatureSeries`], shared) plus the
+//! sample range whose windows carry one [`Class`]. A window (start `s`, exclusive end
+//! `e = s + W`) belongs to the range when `range.start <= s` and `e <= range.end`, and it
+//! needs a full trailing context `e >= C`; the context may reach before `range.start`
+//! (for example into the approach before a 0.3 s positive segment).
+//!
+//! **Batches.** Each step draws `positives_per_batch` windows uniformly from all
+//! contiguous windows of all positive sequences, and `negatives_per_batch` from the
+//! negatives (paper: 16 + 16), with replacement. The batch sampler of epoch `k` (1-based)
+//! is ChaCha8 seeded with `seed`, stream `k`, so epoch `k` draws the same batches whether
+//! or not the run was resumed.
+//!
+//! **Epochs.** `steps_per_epoch` Adam steps with batch norm in training mode, then the
+//! validation windows (every `val_hop` samples of each validation sequence, at most
+//! `max_val_windows`, a seeded subsample) in eval mode. Early stopping: stop after
+//! `patience` epochs without a validation-loss decrease larger than `min_delta`; the
+//! returned model has the best epoch's weights.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor, D};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{self, is_trainable, EpochMetrics, TrainingMeta};
+use crate::config::{CnnConfig, TrainConfig};
+use crate::error::{NnError, Result};
+use crate::features::FeatureSeries;
+use crate::model::CnnModel;
+use crate::optim::Adam;
+
+/// The class of a window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Class {
+    /// No obstacle near the arm (logit 0).
+    Negative,
+    /// An obstacle approaching (logit 1).
+    Positive,
+}
+
+impl Class {
+    /// Logit index: 0 negative, 1 positive.
+    pub fn index(self) -> u32 {
+        match self {
+            Self::Negative => 0,
+            Self::Positive => 1,
+        }
+    }
+}
+
+/// A labelled stretch of a recording.
+#[derive(Debug, Clone)]
+pub struct LabeledSequence {
+    /// The recording's features.
+    pub series: Arc<FeatureSeries>,
+    /// The class of every window inside `range`.
+    pub class: Class,
+    /// Sample range (of `series`) that the windows must lie in.
+    pub range: Range<usize>,
+}
+
+impl LabeledSequence {
+    /// A whole recording with one class.
+    pub fn whole(series: Arc<FeatureSeries>, class: Class) -> Self {
+        let range = 0..series.len();
+        Self {
+            series,
+            class,
+            range,
+        }
+    }
+
+    /// Valid window starts: `max(range.start, C - W) ..= range.end - W` (empty if none).
+    pub fn starts(&self, cfg: &CnnConfig) -> Range<usize> {
+        let lo = self.range.start.max(cfg.context - cfg.window);
+        let end = self.range.end.min(self.series.len());
+        if end < cfg.window || end - cfg.window < lo {
+            return 0..0;
+        }
+        lo..end - cfg.window + 1
+    }
+
+    /// Exclusive window ends every `hop` samples over the valid starts.
+    pub fn ends(&self, cfg: &CnnConfig, hop: usize) -> Vec<usize> {
+        self.starts(cfg)
+            .step_by(hop.max(1))
+            .map(|s| s + cfg.window)
+            .collect()
+    }
+}
+
+/// Uniform sampler over the windows of a set of sequences.
+struct WindowPool<'a> {
+    seqs: Vec<(&'a LabeledSequence, Range<usize>)>,
+    cumulative: Vec<usize>,
+}
+
+impl<'a> WindowPool<'a> {
+    fn new(seqs: &'a [LabeledSequence], class: Class, cfg: &CnnConfig) -> Self {
+        let mut v = Vec::new();
+        let mut cumulative = Vec::new();
+        let mut total = 0;
+        for s in seqs.iter().filter(|s| s.class == class) {
+            let r = s.starts(cfg);
+            if !r.is_empty() {
+                total += r.len();
+                cumulative.push(total);
+                v.push((s, r));
+            }
+        }
+        Self {
+            seqs: v,
+            cumulative,
+        }
+    }
+
+    fn total(&self) -> usize {
+        self.cumulative.last().copied().unwrap_or(0)
+    }
+
+    fn draw(&self, rng: &mut ChaCha8Rng) -> (&'a LabeledSequence, usize) {
+        let k = rng.random_range(0..self.total());
+        let i = self.cumulative.partition_point(|&c| c <= k);
+        let before = if i == 0 { 0 } else { self.cumulative[i - 1] };
+        let (s, r) = &self.seqs[i];
+        (s, r.start + (k - before))
+    }
+}
+
+/// Outcome of [`Trainer::fit`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainReport {
+    /// Every epoch's metrics (including epochs before a resume).
+    pub epochs: Vec<EpochMetrics>,
+    /// The best epoch (1-based), whose weights the model now has.
+    pub best_epoch: Option<usize>,
+    /// True when early stopping ended the run before `max_epochs`.
+    pub stopped_early: bool,
+}
+
+/// A model, its optimiser and the training state.
+#[derive(Debug)]
+pub struct Trainer {
+    model: CnnModel,
+    adam: Adam,
+    cfg: TrainConfig,
+    meta: TrainingMeta,
+    best: Option<std::collections::HashMap<String, Tensor>>,
+}
+
+fn trainable_vars(model: &CnnModel) -> Result<Vec<(String, candle_core::Var)>> {
+    Ok(model
+        .vars()?
+        .into_iter()
+        .filter(|(n, _)| is_trainable(n))
+        .collect())
+}
+
+impl Trainer {
+    /// A trainer for a freshly initialised model of `cnn` (init seeded with `train.seed`).
+    ///
+    /// # Errors
+    /// Invalid configs or candle errors.
+    pub fn new(cnn: &CnnConfig, train: &TrainConfig, device: &Device) -> Result<Self> {
+        train.validate()?;
+        let model = CnnModel::new(cnn, train.seed, device)?;
+        Self::from_model(model, train)
+    }
+
+    /// A trainer for an existing model (fresh Adam moments).
+    ///
+    /// # Errors
+    /// An invalid config or candle errors.
+    pub fn from_model(model: CnnModel, train: &TrainConfig) -> Result<Self> {
+        train.validate()?;
+        let adam = Adam::new(trainable_vars(&model)?, train)?;
+        let meta = TrainingMeta {
+            train_config: train.clone(),
+            ..TrainingMeta::default()
+        };
+        Ok(Self {
+            model,
+            adam,
+            cfg: train.clone(),
+            meta,
+            best: None,
+        })
+    }
+
+    /// Resume from a checkpoint folder written by [`Trainer::fit`] (its `last/`
+    /// sub-folder, or any folder with `optimizer.safetensors`): weights, Adam moments and
+    /// step, epoch counter, early-stopping state. The next epoch continues exactly as the
+    /// uninterrupted run would have. `best/` beside it, when present, restores the best
+    /// weights seen so far.
+    ///
+    /// # Errors
+    /// Checkpoint errors; [`NnError::Checkpoint`] when the optimiser state is absent.
+    pub fn resume(dir: &Path, device: &Device) -> Result<Self> {
+        let ck = checkpoint::load(dir, device)?;
+        let cfg = ck.meta.train_config.clone();
+        let mut t = Self::from_model(ck.model, &cfg)?;
+        let state = ck.optimizer.ok_or_else(|| {
+            NnError::checkpoint(dir, "no optimizer.safetensors: cannot resume Adam exactly")
+        })?;
+        t.adam.load_state(&state, ck.meta.steps)?;
+        t.meta = ck.meta;
+        if let Some(parent) = dir.parent() {
+            let best_dir = parent.join("best");
+            if best_dir.join(checkpoint::WEIGHTS_FILE).exists() {
+                t.best = Some(checkpoint::load(&best_dir, device)?.model.snapshot()?);
+            }
+        }
+        Ok(t)
+    }
+
+    /// The model (best weights after [`Trainer::fit`]).
+    pub fn model(&self) -> &CnnModel {
+        &self.model
+    }
+
+    /// Take the model.
+    pub fn into_model(self) -> CnnModel {
+        self.model
+    }
+
+    /// Change `max_epochs` (for example to continue a finished run after a resume). A
+    /// run that ended by early stopping stays finished.
+    pub fn set_max_epochs(&mut self, max_epochs: usize) {
+        self.cfg.max_epochs = max_epochs.max(1);
+        self.meta.train_config.max_epochs = self.cfg.max_epochs;
+        let stopped_early = self.meta.epochs_without_improvement >= self.cfg.patience;
+        self.meta.finished = stopped_early || self.meta.epochs.len() >= self.cfg.max_epochs;
+    }
+
+    /// The metadata so far.
+    pub fn meta(&self) -> &TrainingMeta {
+        &self.meta
+    }
+
+    /// Set the free-form dataset and split descriptions saved in checkpoints.
+    pub fn describe(&mut self, dataset: impl Into<String>, split: impl Into<String>) {
+        self.meta.dataset = dataset.into();
+        self.meta.split = split.into();
+    }
+
+    /// One optimiser step on a batch; returns (loss, accuracy).
+    ///
+    /// # Errors
+    /// Candle errors; [`NnError::Diverged`] on a non-finite loss.
+    pub fn step_on(&mut self, windows: &[f32], labels: &[u32]) -> Result<(f64, f64)> {
+        let mcfg = self.model.config();
+        let n = labels.len();
+        let x = Tensor::from_slice(
+            windows,
+            (n, mcfg.in_channels(), mcfg.window),
+            self.model.device(),
+        )?;
+        let y = Tensor::from_slice(labels, n, self.model.device())?;
+        let logits = self.model.cnn().forward_t(&x, true)?;
+        let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
+        let lv = f64::from(loss.to_scalar::<f32>()?);
+        if !lv.is_finite() {
+            return Err(NnError::Diverged {
+                step: self.adam.step_count() + 1,
+                loss: lv,
+            });
+        }
+        let grads = loss.backward()?;
+        self.adam.step(&grads)?;
+        let acc = accuracy(&logits, labels)?;
+        Ok((lv, acc))
+    }
+
+    /// Validation loss and accuracy (eval mode) over windows of `seqs`.
+    ///
+    /// # Errors
+    /// Candle errors or windows without context.
+    pub fn evaluate(&self, seqs: &[LabeledSequence]) -> Result<(f64, f64)> {
+        let items = val_items(seqs, self.model.config(), &self.cfg);
+        evaluate_items(&self.model, &items)
+    }
+
+    /// Train until early stopping or `max_epochs`, validating on `val` every epoch.
+    /// With `out_dir`, writes `out_dir/last` (weights, Adam state, metadata) after every
+    /// epoch and `out_dir/best` whenever validation improves.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidData`] when a class has no window; candle, I/O or divergence
+    /// errors.
+    pub fn fit(
+        &mut self,
+        train: &[LabeledSequence],
+        val: &[LabeledSequence],
+        out_dir: Option<&Path>,
+    ) -> Result<TrainReport> {
+        let mcfg = self.model.config().clone();
+        let pos = WindowPool::new(train, Class::Positive, &mcfg);
+        let neg = WindowPool::new(train, Class::Negative, &mcfg);
+        if pos.total() == 0 || neg.total() == 0 {
+            return Err(NnError::InvalidData {
+                reason: format!(
+                    "training needs windows of both classes (positive {}, negative {}); window {} and context {} samples",
+                    pos.total(),
+                    neg.total(),
+                    mcfg.window,
+                    mcfg.context
+                ),
+            });
+        }
+        let val_items = val_items(val, &mcfg, &self.cfg);
+        let (np, nn) = (self.cfg.positives_per_batch, self.cfg.negatives_per_batch);
+        let wl = self.model.window_len();
+        let mut windows = vec![0.0f32; (np + nn) * wl];
+        let mut labels = vec![0u32; np + nn];
+        let mut stopped_early = false;
+        while !self.meta.finished {
+            let epoch = self.meta.epochs.len() + 1;
+            if epoch > self.cfg.max_epochs {
+                self.meta.finished = true;
+                break;
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
+            rng.set_stream(epoch as u64);
+            let bar = progress_bar(self.cfg.progress, self.cfg.steps_per_epoch, epoch);
+            let (mut sum_loss, mut sum_acc) = (0.0, 0.0);
+            for step in 0..self.cfg.steps_per_epoch {
+                for (i, w) in windows.chunks_exact_mut(wl).enumerate() {
+                    let (pool, class) = if i < np {
+                        (&pos, Class::Positive)
+                    } else {
+                        (&neg, Class::Negative)
+                    };
+                    let (seq, start) = pool.draw(&mut rng);
+                    seq.series.write_window(&mcfg, start + mcfg.window, w)?;
+                    labels[i] = class.index();
+                }
+                let (l, a) = self.step_on(&windows, &labels)?;
+                sum_loss += l;
+                sum_acc += a;
+                let k = (step + 1) as f64;
+                bar.set_message(format!("loss {:.4} acc {:.3}", sum_loss / k, sum_acc / k));
+                bar.inc(1);
+            }
+            let steps = self.cfg.steps_per_epoch as f64;
+            let (val_loss, val_accuracy) = if val_items.is_empty() {
+                (None, None)
+            } else {
+                let (l, a) = evaluate_items(&self.model, &val_items)?;
+                (Some(l), Some(a))
+            };
+            bar.finish_with_message(format!(
+                "loss {:.4} acc {:.3} | val loss {} acc {}",
+                sum_loss / steps,
+                sum_acc / steps,
+                val_loss.map_or("-".into(), |v| format!("{v:.4}")),
+                val_accuracy.map_or("-".into(), |v| format!("{v:.3}")),
+            ));
+            self.meta.steps = self.adam.step_count();
+            self.meta.epochs.push(EpochMetrics {
+                epoch,
+                train_loss: sum_loss / steps,
+                train_accuracy: sum_acc / steps,
+                val_loss,
+                val_accuracy,
+            });
+            // Without validation data every epoch counts as an improvement.
+            let improved = match (val_loss, self.meta.best_val_loss) {
+                (Some(v), Some(b)) => v < b - self.cfg.min_delta,
+                _ => true,
+            };
+            if improved {
+                self.meta.best_epoch = Some(epoch);
+                self.meta.best_val_loss = val_loss;
+                self.meta.epochs_without_improvement = 0;
+                self.best = Some(self.model.snapshot()?);
+                if let Some(dir) = out_dir {
+                    checkpoint::save(&dir.join("best"), &self.model, &self.meta, None)?;
+                }
+            } else {
+                self.meta.epochs_without_improvement += 1;
+                if self.meta.epochs_without_improvement >= self.cfg.patience {
+                    self.meta.finished = true;
+                    stopped_early = true;
+                }
+            }
+            if epoch >= self.cfg.max_epochs {
+                self.meta.finished = true;
+            }
+            if let Some(dir) = out_dir {
+                checkpoint::save(
+                    &dir.join("last"),
+                    &self.model,
+                    &self.meta,
+                    Some(&self.adam.state()),
+                )?;
+            }
+        }
+        if let Some(best) = &self.best {
+            self.model.restore(best)?;
+        }
+        Ok(TrainReport {
+            epochs: self.meta.epochs.clone(),
+            best_epoch: self.meta.best_epoch,
+            stopped_early,
+        })
+    }
+}
+
+/// Where `fit` writes its checkpoints: `(out_dir/best, out_dir/last)`.
+pub fn checkpoint_dirs(out_dir: &Path) -> (PathBuf, PathBuf) {
+    (out_dir.join("best"), out_dir.join("last"))
+}
+
+fn progress_bar(show: bool, steps: usize, epoch: usize) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(steps as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(epoch.to_string());
+    bar
+}
+
+fn accuracy(logits: &Tensor, labels: &[u32]) -> Result<f64> {
+    let pred = logits.argmax(D::Minus1)?.to_vec1::<u32>()?;
+    let hits = pred.iter().zip(labels).filter(|(p, l)| p == l).count();
+    Ok(hits as f64 / labels.len().max(1) as f64)
+}
+
+type ValItem<'a> = (&'a LabeledSequence, usize);
+
+fn val_items<'a>(
+    seqs: &'a [LabeledSequence],
+    mcfg: &CnnConfig,
+    cfg: &TrainConfig,
+) -> Vec<ValItem<'a>> {
+    let mut items: Vec<ValItem<'a>> = seqs
+        .iter()
+        .flat_map(|s| s.ends(mcfg, cfg.val_hop).into_iter().map(move |e| (s, e)))
+        .collect();
+    if items.len() > cfg.max_val_windows {
+        // Seeded partial Fisher-Yates: a fixed subsample for every epoch.
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5a5a_5a5a);
+        for i in 0..cfg.max_val_windows {
+            let j = rng.random_range(i..items.len());
+            items.swap(i, j);
+        }
+        items.truncate(cfg.max_val_windows);
+    }
+    items
+}
+
+fn evaluate_items(model: &CnnModel, items: &[ValItem<'_>]) -> Result<(f64, f64)> {
+    const CHUNK: usize = 64;
+    let wl = model.window_len();
+    let mcfg = model.config();
+    let mut buf = vec![0.0f32; CHUNK * wl];
+    let (mut loss_sum, mut hits) = (0.0f64, 0usize);
+    for chunk in items.chunks(CHUNK) {
+        let b = &mut buf[..chunk.len() * wl];
+        let mut labels = Vec::with_capacity(chunk.len());
+        for ((seq, end), w) in chunk.iter().zip(b.chunks_exact_mut(wl)) {
+            seq.series.write_window(mcfg, *end, w)?;
+            labels.push(seq.class.index());
+        }
+        let logits = model.logits(b)?;
+        let y = Tensor::from_slice(&labels, labels.len(), model.device())?;
+        let l = candle_nn::loss::cross_entropy(&logits, &y)?.to_scalar::<f32>()?;
+        loss_sum += f64::from(l) * chunk.len() as f64;
+        hits += (accuracy(&logits, &labels)? * chunk.len() as f64).round() as usize;
+    }
+    let n = items.len().max(1) as f64;
+    Ok((loss_sum / n, hits as f64 / n))
+}
+
+/// Split sequences into (train, validation): a seeded shuffle per class, the first
+/// `round(fraction * n)` sequences of each class (at least one when `n >= 2` and
+/// `fraction > 0`) go to validation. Whole sequences are held out, never windows of one
+/// recording, so validation measures generalisation to other trials.
+pub fn split_validation(
+    seqs: &[LabeledSequence],
+    fraction: f64,
+    seed: u64,
+) -> (Vec<LabeledSequence>, Vec<LabeledSequence>) {
+    let mut train = Vec::new();
+    let mut val = Vec::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for class in [Class::Negative, Class::Positive] {
+        let mut idx: Vec<usize> = (0..seqs.len())
+            .filter(|&i| seqs[i].class == class)
+            .collect();
+        for i in (1..idx.len()).rev() {
+            let j = rng.random_range(0..=i);
+            idx.swap(i, j);
+        }
+        let mut k = (fraction.clamp(0.0, 1.0) * idx.len() as f64).round() as usize;
+        if fraction > 0.0 && idx.len() >= 2 {
+            k = k.clamp(1, idx.len() - 1);
+        }
+        for (n, &i) in idx.iter().enumerate() {
+            if n < k {
+                val.push(seqs[i].clone());
+            } else {
+                train.push(seqs[i].clone());
+            }
+        }
+    }
+    (train, val)
+}

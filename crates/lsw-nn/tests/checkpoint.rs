@@ -1,0 +1,164 @@
+//! Checkpoint round trip and rejection of corrupted, truncated and mismatched files.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+use std::path::PathBuf;
+
+use lsw_nn::checkpoint::{self, TrainingMeta, WEIGHTS_FILE};
+use lsw_nn::{CnnConfig, CnnModel, Device, NnError};
+
+fn tiny() -> CnnConfig {
+    CnnConfig {
+        window: 32,
+        context: 64,
+        layers: 3,
+        channels: 8,
+        ..CnnConfig::paper()
+    }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lsw-nn-ck-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn input(m: &CnnModel) -> Vec<f32> {
+    (0..3 * m.window_len())
+        .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+        .collect()
+}
+
+fn saved(name: &str) -> (PathBuf, CnnModel) {
+    let dir = tmp(name);
+    let m = CnnModel::new(&tiny(), 11, &Device::Cpu).unwrap();
+    // Move the running statistics away from their init so the test sees them restored.
+    let x = candle_core::Tensor::from_vec(input(&m), (3, 2, 32), &Device::Cpu).unwrap();
+    m.cnn().forward_t(&x, true).unwrap();
+    checkpoint::save(
+        &dir,
+        &m,
+        &TrainingMeta {
+            dataset: "unit".into(),
+            ..Default::default()
+        },
+        None,
+    )
+    .unwrap();
+    (dir, m)
+}
+
+#[test]
+fn round_trip_gives_identical_outputs() {
+    let (dir, m) = saved("rt");
+    let ck = checkpoint::load(&dir, &Device::Cpu).unwrap();
+    assert_eq!(ck.meta.dataset, "unit");
+    assert_eq!(ck.model.config(), m.config());
+    let x = input(&m);
+    assert_eq!(
+        ck.model.score_windows(&x).unwrap(),
+        m.score_windows(&x).unwrap()
+    );
+    let a = m.snapshot().unwrap();
+    let b = ck.model.snapshot().unwrap();
+    for (k, t) in &a {
+        let d = (t - &b[k])
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert_eq!(d, 0.0, "{k}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn is_checkpoint_err(r: Result<checkpoint::Checkpoint, NnError>) -> String {
+    match r {
+        Err(NnError::Checkpoint { reason, .. }) => reason,
+        Err(e) => panic!("expected a checkpoint error, got {e}"),
+        Ok(_) => panic!("expected an error"),
+    }
+}
+
+#[test]
+fn corrupted_truncated_and_mismatched_files_are_errors() {
+    let (dir, _) = saved("bad");
+    let w = dir.join(WEIGHTS_FILE);
+    let good = std::fs::read(&w).unwrap();
+    // One flipped byte deep in the data.
+    let mut bad = good.clone();
+    let k = bad.len() - 100;
+    bad[k] ^= 0x40;
+    std::fs::write(&w, &bad).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("checksum"));
+    // Truncated.
+    std::fs::write(&w, &good[..good.len() / 2]).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("checksum"));
+    // Truncated with a matching checksum: the safetensors parser must refuse it.
+    let meta_path = dir.join(checkpoint::META_FILE);
+    let meta_good = std::fs::read_to_string(&meta_path).unwrap();
+    let mut meta: TrainingMeta = serde_json::from_str(&meta_good).unwrap();
+    meta.weights_fnv1a64 = format!("{:016x}", checkpoint::fnv1a64(&good[..good.len() / 2]));
+    std::fs::write(&meta_path, serde_json::to_string(&meta).unwrap()).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("safetensors"));
+    std::fs::write(&w, &good).unwrap();
+    std::fs::write(&meta_path, &meta_good).unwrap();
+    assert!(checkpoint::load(&dir, &Device::Cpu).is_ok());
+    // Config that does not match the weights (16 channels): shape error, not a new model.
+    let cfg_path = dir.join(checkpoint::CONFIG_FILE);
+    let cfg_good = std::fs::read_to_string(&cfg_path).unwrap();
+    let wide = CnnConfig {
+        channels: 16,
+        ..tiny()
+    };
+    std::fs::write(&cfg_path, serde_json::to_string(&wide).unwrap()).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("shape"));
+    // Fewer layers: the file holds extra tensors.
+    let shallow = CnnConfig {
+        layers: 2,
+        ..tiny()
+    };
+    std::fs::write(&cfg_path, serde_json::to_string(&shallow).unwrap()).unwrap();
+    let r = is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu));
+    assert!(
+        r.contains("unexpected tensor") || r.contains("shape"),
+        "{r}"
+    );
+    // More layers: missing tensors.
+    let deep = CnnConfig {
+        layers: 4,
+        ..tiny()
+    };
+    std::fs::write(&cfg_path, serde_json::to_string(&deep).unwrap()).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("missing"));
+    std::fs::write(&cfg_path, &cfg_good).unwrap();
+    // Missing file.
+    std::fs::remove_file(&w).unwrap();
+    assert!(matches!(
+        checkpoint::load(&dir, &Device::Cpu),
+        Err(NnError::Io { .. })
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn wrong_dtype_is_an_error() {
+    let (dir, m) = saved("dtype");
+    // Re-save every tensor as f64 with a correct checksum.
+    let snap = m.snapshot().unwrap();
+    let f64s: std::collections::HashMap<String, candle_core::Tensor> = snap
+        .into_iter()
+        .map(|(k, t)| (k, t.to_dtype(candle_core::DType::F64).unwrap()))
+        .collect();
+    let w = dir.join(WEIGHTS_FILE);
+    candle_core::safetensors::save(&f64s, &w).unwrap();
+    let bytes = std::fs::read(&w).unwrap();
+    let meta_path = dir.join(checkpoint::META_FILE);
+    let mut meta: TrainingMeta =
+        serde_json::from_str(&std::fs::read_to_string(&meta_path).unwrap()).unwrap();
+    meta.weights_fnv1a64 = format!("{:016x}", checkpoint::fnv1a64(&bytes));
+    std::fs::write(&meta_path, serde_json::to_string(&meta).unwrap()).unwrap();
+    assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("dtype"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
