@@ -103,8 +103,8 @@ impl Default for LinkConfig {
             ],
             group_delay_s: 1.0e-4,
             pose_depth: 0.12,
-            gear_depth: 0.01,
-            gear_teeth: 40.0,
+            gear_depth: 0.004,
+            gear_teeth: 200.0,
             link_length_m: 0.42,
             link_radius_m: 0.04,
             receiver_at_m: 0.11,
@@ -242,7 +242,7 @@ impl Default for DayConfig {
         DayConfig {
             noise_spread: 0.3,
             coupling_spread: 0.15,
-            pose_phase_spread: 0.3,
+            pose_phase_spread: 1.0,
         }
     }
 }

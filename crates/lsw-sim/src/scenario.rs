@@ -14,7 +14,7 @@ use crate::config::{check_frequency, SimConfig, JOINTS, PIPE_CARRIER_HZ};
 use crate::error::{check_range, Result, SimError};
 use crate::spec::{Excitation, ObstacleSpec, Transmitter, TrialSpec};
 use crate::synth::rng_for;
-use crate::track::{DistanceTrack, Profile, Segment};
+use crate::track::{human_peak_rate, DistanceTrack, Profile, Segment};
 
 /// A named scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -149,8 +149,6 @@ pub const SWEEP_ANGLES_DEG: [f64; 6] = [0.0, 60.0, 120.0, 180.0, 240.0, 300.0];
 pub const SWEEP_POSITIONS_M: [f64; 5] = [0.0, 0.05, 0.10, 0.15, 0.20];
 /// The midpoint between the piezos, m from the receiver.
 pub const MIDPOINT_M: f64 = 0.10;
-/// Duration of a human-like approach is this factor times distance over peak speed.
-const HUMAN_TIME_FACTOR: f64 = 1.412_2;
 /// Length of a field-study recording, s.
 pub const FIELD_DURATION_S: f64 = 3.0;
 
@@ -237,8 +235,7 @@ pub fn human_approach(
     check_range("start_m", start_m, 1e-4, 10.0)?;
     check_range("peak_m_s", peak_m_s, 1e-4, 20.0)?;
     check_range("impact_s", impact_s, 0.0, 3600.0)?;
-    let pa = std::f64::consts::PI * 0.85;
-    let dur = start_m * pa / ((1.0 - pa.cos()) * peak_m_s);
+    let dur = start_m * human_peak_rate() / peak_m_s;
     let t0 = impact_s - dur;
     if t0 < 0.0 {
         return Err(SimError::InvalidTrack {
@@ -484,8 +481,8 @@ pub fn scenario_trials(
                         let impact = rng.random_range(1.8..2.4);
                         // At least fast enough to start after 0.15 s.
                         let peak = rng
-                            .random_range(0.15_f64..0.8)
-                            .max(start * HUMAN_TIME_FACTOR / (impact - 0.15));
+                            .random_range(0.12_f64..0.6)
+                            .max(start * human_peak_rate() / (impact - 0.15));
                         let hold = rng.random_range(0.1..0.4);
                         let retreat = rng.random_range(0.3..0.6);
                         let track = human_approach(start, peak, impact, hold, retreat)?;
@@ -605,8 +602,7 @@ fn box_trajectory(jitter_s: f64) -> Result<(ArmPlan, DistanceTrack)> {
         ],
     )?;
     let start = 0.30;
-    let pa = std::f64::consts::PI * 0.85;
-    let peak = start * pa / ((1.0 - pa.cos()) * (impact - t0));
+    let peak = start * human_peak_rate() / (impact - t0);
     let track = human_approach(start, peak, impact, 0.05, 0.6)?;
     Ok((arm, track))
 }

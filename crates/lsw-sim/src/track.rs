@@ -16,13 +16,22 @@ pub enum Profile {
     /// Constant speed (the motorised stick).
     Linear,
     /// Human-like: accelerates, slows down, and still moves at the end (a tap):
-    /// `s(u) = (1 - cos(pi alpha u)) / (1 - cos(pi alpha))`, `alpha` = 0.85.
+    /// `s(u) = (1 - cos(pi alpha u)) / (1 - cos(pi alpha))`, `alpha` = 0.92
+    /// (the speed at contact is a quarter of the peak: a tap, not a punch).
     HumanApproach,
     /// Starts and ends at rest (minimum jerk): retreats, arm-driven approaches.
     MinimumJerk,
 }
 
-const HUMAN_ALPHA: f64 = 0.85;
+/// `alpha` of [`Profile::HumanApproach`].
+pub const HUMAN_ALPHA: f64 = 0.92;
+
+/// Peak of `ds/du` for [`Profile::HumanApproach`]: an approach over distance `D` with
+/// peak speed `v` takes `human_peak_rate() * D / v` seconds.
+pub fn human_peak_rate() -> f64 {
+    let pa = std::f64::consts::PI * HUMAN_ALPHA;
+    pa / (1.0 - pa.cos())
+}
 
 impl Profile {
     /// Progress `s(u)` in [0, 1] for normalised time `u` in [0, 1].
