@@ -237,3 +237,18 @@ fn datasets_open_with_lsw_hw_and_keep_their_ground_truth() {
     assert!(dir.join("simulation.json").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn configs_round_trip_through_json_and_reject_unknown_fields() {
+    let cfg = SimConfig::default();
+    let text = serde_json::to_string(&cfg).unwrap();
+    let back: SimConfig = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, cfg);
+    let partial: SimConfig = serde_json::from_str(r#"{"carrier_hz": 18500.0}"#).unwrap();
+    assert_eq!(partial.carrier_hz, 18_500.0);
+    assert_eq!(partial.noise, cfg.noise);
+    assert!(serde_json::from_str::<SimConfig>(r#"{"carrier": 1}"#).is_err());
+    let opt: ScenarioOptions = serde_json::from_str(r#"{"trials": 3}"#).unwrap();
+    assert_eq!(opt.trials, Some(3));
+    assert!(serde_json::from_str::<ScenarioOptions>(r#"{"trial": 3}"#).is_err());
+}

@@ -181,3 +181,29 @@ fn detached_transmitter_is_weak_and_shows_no_distance_pattern() {
         "detached envelope correlates with distance: {corr_off}"
     );
 }
+
+#[test]
+fn touch_is_far_larger_than_the_proximity_ripple() {
+    let carrier = 20_000.0;
+    let rec = rod(Scenario::HandTouch, carrier);
+    let impact = rec.meta.impact_time_s.unwrap();
+    let env = block_envelope(&rec.samples, rec.meta.sample_rate, carrier);
+    let rel = relative(&env, 0.1, 0.5);
+    let pick = |t0: f64, t1: f64| -> Vec<f64> {
+        env.time_s
+            .iter()
+            .zip(&rel)
+            .filter(|(t, _)| (t0..t1).contains(*t))
+            .map(|(_, v)| *v)
+            .collect()
+    };
+    // The last 0.3 s before contact (the ripple is largest there) and the touch itself.
+    let approach = pick(impact - 0.3, impact - 0.01);
+    let touch = pick(impact + 0.05, impact + 0.7);
+    let ripple = approach.iter().map(|v| (v - 1.0).abs()).fold(0.0, f64::max);
+    let drop = 1.0 - median(&touch);
+    println!("hand touch: ripple before contact {ripple:.2e}, drop during touch {drop:.3}");
+    assert!(ripple > 1e-3, "the approach leaves no ripple: {ripple}");
+    assert!(drop > 0.2, "touch drops the carrier by only {drop}");
+    assert!(drop > 10.0 * ripple);
+}
