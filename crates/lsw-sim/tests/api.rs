@@ -252,3 +252,35 @@ fn configs_round_trip_through_json_and_reject_unknown_fields() {
     assert_eq!(opt.trials, Some(3));
     assert!(serde_json::from_str::<ScenarioOptions>(r#"{"trial": 3}"#).is_err());
 }
+
+#[test]
+fn default_scenarios_have_the_papers_counts_and_valid_ground_truth() {
+    let cfg = SimConfig::default();
+    let sim = Simulator::new(cfg.clone(), 3).unwrap();
+    for scenario in Scenario::ALL {
+        let specs = scenario_trials(&cfg, scenario, 3, &ScenarioOptions::default()).unwrap();
+        let mut positives = 0;
+        for spec in &specs {
+            let g = sim.ground_truth(spec).unwrap();
+            assert_eq!(g.scenario, scenario.name());
+            if let Some(t) = g.impact_time_s {
+                positives += 1;
+                assert!(t >= 0.0 && t <= g.duration_s, "{}: impact {t}", g.id);
+                assert!(g.object.is_some());
+            }
+        }
+        let expected = match scenario {
+            Scenario::AngleSweep => Some((6 * 13, 6 * 13)),
+            Scenario::LocationSweep => Some((5 * 13, 5 * 13)),
+            Scenario::MaterialSweep => Some((17 * 13, 17 * 13)),
+            Scenario::FieldStaticArm | Scenario::FieldMovingArm => Some((1152, 1152 + 2 * 72)),
+            Scenario::FieldMovingArmStaticObject => Some((120, 120 + 2 * 15)),
+            _ => None,
+        };
+        if let Some((pos, total)) = expected {
+            assert_eq!((positives, specs.len()), (pos, total), "{scenario}");
+        }
+        let ids: std::collections::HashSet<_> = specs.iter().map(|s| s.id.as_str()).collect();
+        assert_eq!(ids.len(), specs.len(), "{scenario}: ids unique");
+    }
+}
