@@ -149,6 +149,12 @@ pub const SWEEP_ANGLES_DEG: [f64; 6] = [0.0, 60.0, 120.0, 180.0, 240.0, 300.0];
 pub const SWEEP_POSITIONS_M: [f64; 5] = [0.0, 0.05, 0.10, 0.15, 0.20];
 /// The midpoint between the piezos, m from the receiver.
 pub const MIDPOINT_M: f64 = 0.10;
+/// Where the box on a string meets the link in the moving-arm, static-object study:
+/// on the far side (deg) near the transmitter end (m from the receiver), the geometry
+/// with the weakest proximity signal (a chosen worst case; the paper does not say).
+pub const BOX_ANGLE_DEG: f64 = 140.0;
+/// See [`BOX_ANGLE_DEG`].
+pub const BOX_POSITION_M: f64 = 0.21;
 /// Length of a field-study recording, s.
 pub const FIELD_DURATION_S: f64 = 3.0;
 
@@ -481,7 +487,7 @@ pub fn scenario_trials(
                         let impact = rng.random_range(1.8..2.4);
                         // At least fast enough to start after 0.15 s.
                         let peak = rng
-                            .random_range(0.12_f64..0.6)
+                            .random_range(0.1_f64..0.45)
                             .max(start * human_peak_rate() / (impact - 0.15));
                         let hold = rng.random_range(0.1..0.4);
                         let retreat = rng.random_range(0.3..0.6);
@@ -541,8 +547,8 @@ pub fn scenario_trials(
                     let (arm, track) = box_trajectory(jitter)?;
                     let obstacle = ObstacleSpec {
                         object: CARDBOARD_BOX.into(),
-                        angle_deg: 30.0 + rng.random_range(-8.0..8.0),
-                        position_m: 0.12 + rng.random_range(-0.01..0.01),
+                        angle_deg: BOX_ANGLE_DEG + rng.random_range(-8.0..8.0),
+                        position_m: BOX_POSITION_M + rng.random_range(-0.01..0.01),
                         track,
                     };
                     b.push(
