@@ -21,11 +21,13 @@ impl lsw_hw::Error for SimError {
     }
 }
 
-/// Streams one simulated recording block by block, as a sound card would.
+/// Streams simulated recordings block by block, as a sound card would: one recording
+/// ([`SimRecorder::new`]) or several back to back ([`SimRecorder::playlist`]).
 ///
-/// Blocks are generated on demand (nothing is precomputed, nothing allocated per
-/// block); the timestamps are `first_sample / sample_rate`; nothing is ever dropped.
-/// After the recording's last sample every `read` returns `len == 0`.
+/// Blocks are generated on demand (nothing is precomputed; nothing is allocated per
+/// block, only when a playlist moves on to its next recording); the timestamps are
+/// `first_sample / sample_rate`; nothing is ever dropped. After the last sample every
+/// `read` returns `len == 0`.
 ///
 /// ```
 /// use lsw_hw::Recorder;
@@ -46,9 +48,13 @@ impl lsw_hw::Error for SimError {
 /// # Ok::<(), lsw_sim::SimError>(())
 /// ```
 pub struct SimRecorder {
+    sim: Simulator,
+    queue: Vec<TrialSpec>,
+    next: usize,
     synth: Synth,
     sample_rate: u32,
     sequence: u64,
+    emitted: u64,
 }
 
 impl SimRecorder {
@@ -57,16 +63,42 @@ impl SimRecorder {
     /// # Errors
     /// Any error of [`TrialSpec::validate`].
     pub fn new(sim: &Simulator, spec: &TrialSpec) -> Result<Self> {
+        Self::playlist(sim, std::slice::from_ref(spec))
+    }
+
+    /// A recorder that plays `specs` one after another as one continuous stream (for
+    /// a live-like source: a detector sees approaches, negatives and arm motion in
+    /// sequence). Every spec is validated up front.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidParameter`] for an empty list; any error of
+    /// [`TrialSpec::validate`].
+    pub fn playlist(sim: &Simulator, specs: &[TrialSpec]) -> Result<Self> {
+        let first = specs
+            .first()
+            .ok_or_else(|| SimError::invalid("specs", 0.0, "at least one recording"))?;
+        for s in specs {
+            s.validate(sim.config())?;
+        }
         Ok(SimRecorder {
-            synth: sim.synth(spec)?,
+            sim: sim.clone(),
+            queue: specs.to_vec(),
+            next: 1,
+            synth: sim.synth(first)?,
             sample_rate: sim.config().sample_rate,
             sequence: 0,
+            emitted: 0,
         })
     }
 
-    /// Samples still to come.
+    /// Samples still to come in the current recording.
     pub fn remaining(&self) -> u64 {
         self.synth.len() - self.synth.position()
+    }
+
+    /// Index (in the playlist) of the recording now playing.
+    pub fn current(&self) -> usize {
+        self.next - 1
     }
 }
 
@@ -80,8 +112,14 @@ impl Recorder for SimRecorder {
     }
 
     fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo> {
-        let first_sample = self.synth.position();
-        let len = self.synth.fill(buf);
+        let first_sample = self.emitted;
+        let mut len = self.synth.fill(buf);
+        while len < buf.len() && self.next < self.queue.len() {
+            self.synth = self.sim.synth(&self.queue[self.next])?;
+            self.next += 1;
+            len += self.synth.fill(&mut buf[len..]);
+        }
+        self.emitted += len as u64;
         let info = BlockInfo {
             sample_rate: self.sample_rate,
             sequence: self.sequence,

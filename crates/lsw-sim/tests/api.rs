@@ -284,3 +284,28 @@ fn default_scenarios_have_the_papers_counts_and_valid_ground_truth() {
         assert_eq!(ids.len(), specs.len(), "{scenario}: ids unique");
     }
 }
+
+#[test]
+fn a_playlist_streams_its_recordings_back_to_back() {
+    let cfg = SimConfig::default();
+    let sim = Simulator::new(cfg, 2).unwrap();
+    let a = short(Scenario::FieldStaticArm, 2);
+    let mut b = short(Scenario::FieldMovingArm, 2);
+    b.duration_s = 0.07;
+    let mut expected = sim.simulate_recording(&a).unwrap().samples;
+    expected.extend(sim.simulate_recording(&b).unwrap().samples);
+    let mut rec = SimRecorder::playlist(&sim, &[a, b]).unwrap();
+    let mut got = Vec::new();
+    let mut buf = vec![0.0_f32; 1000];
+    loop {
+        let info = rec.read(&mut buf).unwrap();
+        if info.is_end() {
+            break;
+        }
+        assert_eq!(info.first_sample, got.len() as u64);
+        got.extend_from_slice(&buf[..info.len]);
+    }
+    assert_eq!(got, expected);
+    assert_eq!(rec.current(), 1);
+    assert!(SimRecorder::playlist(&sim, &[]).is_err());
+}
