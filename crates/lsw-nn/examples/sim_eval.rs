@@ -295,7 +295,7 @@ fn main() -> Result<()> {
     let a = parse()?;
     std::fs::create_dir_all(&a.out)?;
     let mut report = serde_json::Map::new();
-    let (train_day, test_day) = (0u32, 1u32); // lsw-sim days are 0-based: "day 1" and "day 2"
+    let (train_day, test_day) = (1u32, 2u32); // lsw-sim numbers the field-study days 1 and 2
     if a.only.as_deref() != Some("moving") {
         let recs = simulate(Scenario::FieldStaticArm, a.static_trials, a.seed)?;
         let (r, info) = svm_eval(&recs, train_day, test_day)?;

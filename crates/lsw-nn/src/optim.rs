@@ -73,14 +73,16 @@ impl Adam {
         let c2 = 1.0 - self.beta2.powi(t);
         for (i, (_, var)) in self.vars.iter().enumerate() {
             let Some(g) = grads.get(var) else { continue };
-            let m = ((&self.m[i] * self.beta1)? + (g * (1.0 - self.beta1))?)?;
-            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            // Detached: the moments must not keep the autograd graph of every step alive.
+            let g = g.detach();
+            let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?.detach();
+            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?.detach();
             let mhat = (&m / c1)?;
             let vhat = (&v / c2)?;
             let theta = if self.weight_decay > 0.0 {
-                (var.as_tensor() * (1.0 - self.lr * self.weight_decay))?
+                (var.as_detached_tensor() * (1.0 - self.lr * self.weight_decay))?
             } else {
-                var.as_tensor().clone()
+                var.as_detached_tensor()
             };
             let upd = ((mhat * self.lr)? / (vhat.sqrt()? + self.eps)?)?;
             var.set(&(theta - upd)?)?;
