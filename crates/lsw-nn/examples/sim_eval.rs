@@ -53,6 +53,10 @@ struct Args {
     preset: Preset,
     out: PathBuf,
     only: Option<String>,
+    lr: Option<f64>,
+    features: Option<Vec<lsw_nn::Feature>>,
+    epochs: Option<usize>,
+    steps: Option<usize>,
 }
 
 fn parse() -> Result<Args> {
@@ -63,6 +67,10 @@ fn parse() -> Result<Args> {
         preset: Preset::Fast,
         out: PathBuf::from("target/sim_eval"),
         only: None,
+        lr: None,
+        features: None,
+        epochs: None,
+        steps: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -74,8 +82,22 @@ fn parse() -> Result<Args> {
             "--preset" => a.preset = v()?.parse()?,
             "--out" => a.out = PathBuf::from(v()?),
             "--only" => a.only = Some(v()?),
+            "--lr" => a.lr = Some(v()?.parse()?),
+            "--epochs" => a.epochs = Some(v()?.parse()?),
+            "--steps" => a.steps = Some(v()?.parse()?),
+            "--features" => {
+                a.features = Some(
+                    v()?.split(',')
+                        .map(|f| match f {
+                            "envelope" => Ok(lsw_nn::Feature::Envelope),
+                            "phase" => Ok(lsw_nn::Feature::PhaseDeviation),
+                            _ => bail!("unknown feature {f} (envelope, phase)"),
+                        })
+                        .collect::<Result<_>>()?,
+                )
+            }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),
@@ -314,15 +336,27 @@ fn main() -> Result<()> {
         let (sr, info) = svm_eval(&recs, train_day, test_day)?;
         let fs = recs.first().map_or(96_000.0, |r| r.fs);
         let carrier = recs.first().map_or(19_000.0, |r| r.carrier);
-        let cfg = CnnConfig {
+        let mut cfg = CnnConfig {
             sample_rate_hz: fs,
             carrier_hz: carrier,
             ..a.preset.cnn()
         };
-        let tcfg = lsw_nn::TrainConfig {
+        if let Some(f) = &a.features {
+            cfg.features = f.clone();
+        }
+        let mut tcfg = lsw_nn::TrainConfig {
             seed: a.seed,
             ..a.preset.train()
         };
+        if let Some(lr) = a.lr {
+            tcfg.learning_rate = lr;
+        }
+        if let Some(e) = a.epochs {
+            tcfg.max_epochs = e;
+        }
+        if let Some(st) = a.steps {
+            tcfg.steps_per_epoch = st;
+        }
         let day1 = sequences(&recs, train_day, &cfg)?;
         let test = sequences(&recs, test_day, &cfg)?;
         drop(recs);

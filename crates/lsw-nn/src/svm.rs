@@ -1,18 +1,23 @@
 //! The paper's static-arm classifier: an RBF-kernel SVM on 0.3 s windows.
 //!
-//! **Features** ([`svm_features`], 8 + number of bands values per 0.3 s window of
-//! envelope `a` and phase, in this order):
+//! **Features** ([`svm_features`], 6 + number of bands values per 0.3 s window of
+//! envelope `a` and phase). The day-to-day coupling and noise level of the rig must not
+//! move obstacle-free windows, so amplitudes are measured against the window's own
+//! white-noise level: `sigma_n = std(diff(a)) / sqrt(2)` at the full rate, and after
+//! block-averaging to `decimate_to_hz` (200 Hz, `B` samples per block, `K` blocks)
+//! `sigma_d = sigma_n / sqrt(B)`. With `d` the block-averaged envelope, linearly
+//! detrended, the features are, in this order:
 //!
-//! 1. `log10(std(a) / mean(a))`: relative envelope ripple;
-//! 2. `log10((max(a) - min(a)) / mean(a))`: relative envelope range;
-//! 3. least-squares slope of `a` times the window duration, over `mean(a)`: relative drift;
-//! 4. skewness and 5. excess kurtosis of `a`;
-//! 6. (one per band) `log10` band powers of the envelope spectrum: `a / mean(a) - 1` is
-//!    averaged in blocks down to `decimate_to_hz` (200 Hz), linearly detrended, and the
-//!    DFT power `|X_k|^2 / K^2` summed over the bins whose frequency lies in each band
-//!    (default 1-5, 5-10, 10-20, 20-40, 40-60 Hz);
-//! 7. then, of the carrier-removed phase `psi` ([`crate::features::PhaseDemod`]):
-//!    `log10(std(psi))`, `log10(max(psi) - min(psi))` and the slope of `psi` in rad/s.
+//! 1. `log10(std(d) / sigma_d)`: slow envelope ripple over the noise;
+//! 2. `log10(range(d) / sigma_d)`;
+//! 3. least-squares slope of `a` times the window duration, over `mean(a)` (relative drift);
+//! 4. skewness and 5. excess kurtosis of `d`;
+//! 6. (one per band) `log10` of the DFT power of `d` (`|X_k|^2 / K^2`) summed over the bins
+//!    in each band (default 1-5, 5-10, 10-20, 20-40, 40-60 Hz), over the white-noise
+//!    expectation `bins * sigma_d^2 / K`;
+//! 7. of the carrier-removed phase `psi` ([`crate::features::PhaseDemod`]), decimated and
+//!    detrended the same way: `log10(std / sigma_psi_d)` with the phase noise level
+//!    estimated like `sigma_d`.
 //!
 //! (`log10` arguments get `1e-12` added.)
 //!
@@ -80,7 +85,7 @@ impl SvmFeatureConfig {
 
     /// Number of features.
     pub fn n_features(&self) -> usize {
-        8 + self.bands.len()
+        6 + self.bands.len()
     }
 
     /// Check every field (each band must contain at least one DFT bin below Nyquist).
@@ -189,63 +194,76 @@ pub fn svm_features(cfg: &SvmFeatureConfig, envelope: &[f32], phase: &[f32]) -> 
     check_finite("envelope", envelope)?;
     check_finite("phase", phase)?;
     let a: Vec<f64> = envelope.iter().map(|&v| f64::from(v)).collect();
-    let (m, s) = mean_std(&a);
-    let m_safe = if m.abs() > 1e-30 { m } else { 1e-30 };
+    let mut demod = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
+    let psi: Vec<f64> = phase.iter().map(|&p| demod.push(f64::from(p))).collect();
     let lg = |v: f64| (v.max(0.0) + 1e-12).log10();
-    let n = a.len() as f64;
-    let (mut m3, mut m4) = (0.0, 0.0);
-    for v in &a {
-        let d = v - m;
-        m3 += d * d * d;
-        m4 += d * d * d * d;
-    }
-    let s_safe = s.max(1e-30);
-    let skew = m3 / n / s_safe.powi(3);
-    let kurt = m4 / n / s_safe.powi(4) - 3.0;
-    let mut f = vec![
-        lg(s / m_safe),
-        lg(range(&a) / m_safe),
-        slope(&a) * n / m_safe,
-        skew,
-        kurt,
-    ];
-    // Envelope spectrum.
     let block = cfg.block();
     let k = a.len() / block;
-    let mut d: Vec<f64> = a
-        .chunks_exact(block)
-        .take(k)
-        .map(|c| c.iter().sum::<f64>() / block as f64 / m_safe - 1.0)
-        .collect();
-    let sl = slope(&d);
-    let dm = d.iter().sum::<f64>() / k as f64;
-    let tm = (k as f64 - 1.0) / 2.0;
-    for (i, v) in d.iter_mut().enumerate() {
-        *v -= dm + sl * (i as f64 - tm);
+    let noise = |x: &[f64]| {
+        let d: Vec<f64> = x.windows(2).map(|w| w[1] - w[0]).collect();
+        (mean_std(&d).1 / 2f64.sqrt() / (block as f64).sqrt()).max(1e-30)
+    };
+    let decimate = |x: &[f64]| -> Vec<f64> {
+        let mut d: Vec<f64> = x
+            .chunks_exact(block)
+            .take(k)
+            .map(|c| c.iter().sum::<f64>() / block as f64)
+            .collect();
+        let sl = slope(&d);
+        let dm = d.iter().sum::<f64>() / k as f64;
+        let tm = (k as f64 - 1.0) / 2.0;
+        for (i, v) in d.iter_mut().enumerate() {
+            *v -= dm + sl * (i as f64 - tm);
+        }
+        d
+    };
+    let (m, _) = mean_std(&a);
+    let m_safe = if m.abs() > 1e-30 { m } else { 1e-30 };
+    let sd = noise(&a);
+    let d = decimate(&a);
+    let (_, s) = mean_std(&d);
+    let s_safe = s.max(1e-30);
+    let (mut m3, mut m4) = (0.0, 0.0);
+    for v in &d {
+        m3 += v * v * v;
+        m4 += v * v * v * v;
     }
+    let kf = k as f64;
+    let mut f = vec![
+        lg(s / sd),
+        lg(range(&d) / sd),
+        slope(&a) * a.len() as f64 / m_safe,
+        m3 / kf / s_safe.powi(3),
+        m4 / kf / s_safe.powi(4) - 3.0,
+    ];
     let rate = cfg.sample_rate_hz / block as f64;
     let mut power = vec![0.0; cfg.bands.len()];
+    let mut bins = vec![0usize; cfg.bands.len()];
     for bin in 1..=k / 2 {
-        let freq = bin as f64 * rate / k as f64;
+        let freq = bin as f64 * rate / kf;
         let (mut re, mut im) = (0.0, 0.0);
         for (i, v) in d.iter().enumerate() {
-            let ph = std::f64::consts::TAU * (bin * i % k) as f64 / k as f64;
+            let ph = std::f64::consts::TAU * (bin * i % k) as f64 / kf;
             re += v * ph.cos();
             im -= v * ph.sin();
         }
-        let p = (re * re + im * im) / (k * k) as f64;
-        for (b, acc) in cfg.bands.iter().zip(power.iter_mut()) {
+        let p = (re * re + im * im) / (kf * kf);
+        for ((b, acc), nb) in cfg.bands.iter().zip(power.iter_mut()).zip(bins.iter_mut()) {
             if freq >= b[0] && freq < b[1] {
                 *acc += p;
+                *nb += 1;
             }
         }
     }
-    f.extend(power.iter().map(|&p| lg(p)));
-    // Phase deviation.
-    let mut demod = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
-    let psi: Vec<f64> = phase.iter().map(|&p| demod.push(f64::from(p))).collect();
-    let (_, ps) = mean_std(&psi);
-    f.extend([lg(ps), lg(range(&psi)), slope(&psi) * cfg.sample_rate_hz]);
+    f.extend(
+        power
+            .iter()
+            .zip(&bins)
+            .map(|(&p, &nb)| lg(p / (nb as f64 * sd * sd / kf))),
+    );
+    let psd = noise(&psi);
+    let (_, ps) = mean_std(&decimate(&psi));
+    f.push(lg(ps / psd));
     Ok(f)
 }
 

@@ -145,27 +145,56 @@ fn window_features_follow_their_definitions() {
     let cfg = SvmFeatureConfig::default();
     let n = cfg.window;
     let fs = cfg.sample_rate_hz;
-    // Envelope 1 + 0.01 sin(2 pi 15 t): ripple std 0.01/sqrt(2); all power in the 10-20 Hz band.
-    let env: Vec<f32> = (0..n)
-        .map(|i| 1.0 + 0.01 * (std::f64::consts::TAU * 15.0 * i as f64 / fs).sin() as f32)
-        .collect();
-    // Phase: carrier plus a linear deviation of 2 rad/s.
-    let ph: Vec<f32> = (0..n)
-        .map(|i| {
-            let t = i as f64 / fs;
-            lsw_nn::features::wrap_angle(std::f64::consts::TAU * cfg.carrier_hz * t + 2.0 * t)
-                as f32
-        })
-        .collect();
-    let f = svm_features(&cfg, &env, &ph).unwrap();
-    assert_eq!(f.len(), cfg.n_features());
-    assert!(
-        (f[0] - (0.01 / 2f64.sqrt()).log10()).abs() < 0.01,
-        "rel std {}",
-        f[0]
-    );
-    assert!((f[1] - 0.02f64.log10()).abs() < 0.01);
-    let bands = &f[5..10];
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let white: Vec<f64> = (0..n)
+        .map(|_| rng.random_range(-1.0..1.0) * 3f64.sqrt())
+        .collect(); // unit variance
+    let make = |gain: f64, noise: f64, ripple: f64| -> (Vec<f32>, Vec<f32>) {
+        let env = (0..n)
+            .map(|i| {
+                (gain
+                    * (1.0
+                        + noise * white[i]
+                        + ripple * (std::f64::consts::TAU * 15.0 * i as f64 / fs).sin()))
+                    as f32
+            })
+            .collect();
+        let ph = (0..n)
+            .map(|i| {
+                let t = i as f64 / fs;
+                lsw_nn::features::wrap_angle(
+                    std::f64::consts::TAU * cfg.carrier_hz * t
+                        + 2.0 * t
+                        + 0.01 * white[(i * 7) % n],
+                ) as f32
+            })
+            .collect();
+        (env, ph)
+    };
+    let (e, p) = make(1.0, 1e-3, 0.0);
+    let base = svm_features(&cfg, &e, &p).unwrap();
+    assert_eq!(base.len(), cfg.n_features());
+    // Noise only: the ripple-over-noise features sit near their white-noise values
+    // (log10 1 = 0 for the band ratios) ...
+    for (i, v) in base[5..10].iter().enumerate() {
+        assert!(v.abs() < 1.3, "band {i}: {v}"); // chi-square with 2 x bins dof
+    }
+    // ... and do not change with the coupling gain or the noise level.
+    let (e2, p2) = make(3.0, 3e-3, 0.0);
+    let other = svm_features(&cfg, &e2, &p2).unwrap();
+    for i in [0, 1, 3, 4, 5, 6, 7, 8, 9] {
+        assert!(
+            (base[i] - other[i]).abs() < 1e-4,
+            "feature {i}: {} vs {}",
+            base[i],
+            other[i]
+        );
+    }
+    // A 15 Hz ripple well above the noise: the 10-20 Hz band stands out by its SNR:
+    // ripple power (A/2)^2 * 2 (both halves of one bin pair counted once: one-sided (A/2)^2)
+    let (e3, p3) = make(1.0, 1e-3, 1e-3);
+    let rip = svm_features(&cfg, &e3, &p3).unwrap();
+    let bands = &rip[5..10];
     let top = bands
         .iter()
         .enumerate()
@@ -173,12 +202,11 @@ fn window_features_follow_their_definitions() {
         .unwrap()
         .0;
     assert_eq!(top, 2, "bands {bands:?}");
-    // Power of a sinusoid of amplitude A (relative) in one-sided DFT: (A/2)^2.
-    assert!(
-        (bands[2] - (0.005f64 * 0.005).log10()).abs() < 0.1,
-        "{}",
-        bands[2]
-    );
-    assert!((f[12] - 2.0).abs() < 0.05, "phase slope {}", f[12]);
-    assert!(svm_features(&cfg, &env[1..], &ph[1..]).is_err());
+    // sigma_d = 1e-3 / sqrt(2) * sqrt(2) / sqrt(480) (diff of unit white noise has std sqrt 2)
+    let sd2 = 1e-6 / 480.0;
+    let k = 60.0;
+    let want = ((0.5e-3f64).powi(2) / (3.0 * sd2 / k)).log10(); // 3 bins in 10-20 Hz
+    assert!((bands[2] - want).abs() < 0.15, "{} vs {want}", bands[2]);
+    assert!(rip[0] > base[0] + 0.5);
+    assert!(svm_features(&cfg, &e[1..], &p[1..]).is_err());
 }
