@@ -374,6 +374,16 @@ fn main() -> Result<()> {
         );
         let t0 = Instant::now();
         let rep = t.fit(&train, &val, Some(&a.out.join("cnn")))?;
+        for e in &rep.epochs {
+            eprintln!(
+                "epoch {:>3}: train loss {:.4} acc {:.3} | val loss {:.4} acc {:.3}",
+                e.epoch,
+                e.train_loss,
+                e.train_accuracy,
+                e.val_loss.unwrap_or(f64::NAN),
+                e.val_accuracy.unwrap_or(f64::NAN)
+            );
+        }
         eprintln!(
             "CNN trained in {:.1} s, {} epochs, best {:?}",
             t0.elapsed().as_secs_f64(),
