@@ -91,13 +91,14 @@ fn parse() -> Result<Args> {
                         .map(|f| match f {
                             "envelope" => Ok(lsw_nn::Feature::Envelope),
                             "phase" => Ok(lsw_nn::Feature::PhaseDeviation),
-                            _ => bail!("unknown feature {f} (envelope, phase)"),
+                            "context" => Ok(lsw_nn::Feature::ContextEnvelope),
+                            _ => bail!("unknown feature {f} (envelope, phase, context)"),
                         })
                         .collect::<Result<_>>()?,
                 )
             }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),

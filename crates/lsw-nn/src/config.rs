@@ -47,6 +47,11 @@ pub enum Feature {
     /// The carrier-removed, unwrapped phase `psi[n]` in radians:
     /// `psi[n] = psi[n-1] + wrap(phi[n] - phi[n-1] - 2 pi f_c / f_s)`, `psi[0] = 0`.
     PhaseDeviation,
+    /// Not in the paper: the whole trailing context of the envelope, block-averaged down
+    /// to `window` samples (blocks of `context / window` samples, oldest first), so that
+    /// the network also sees the slow (10-20 Hz) ripple that a 0.01 s window cannot
+    /// resolve. Z-scored over its own `window` values. Needs `context % window == 0`.
+    ContextEnvelope,
 }
 
 /// Which preset to start from.
@@ -245,6 +250,16 @@ impl CnnConfig {
                 "context",
                 self.context as f64,
                 format!("must be >= window ({})", self.window),
+            ));
+        }
+        if self.features.contains(&Feature::ContextEnvelope) && self.context % self.window != 0 {
+            return Err(NnError::invalid(
+                "context",
+                self.context as f64,
+                format!(
+                    "context_envelope needs context to be a multiple of window ({})",
+                    self.window
+                ),
             ));
         }
         if !(self.norm_eps.is_finite() && self.norm_eps >= 0.0) {

@@ -86,6 +86,45 @@ pub(crate) fn normalise_channel(older: &[f64], newer: &[f64], eps: f64, out: &mu
     }
 }
 
+/// Block-average the context `older ++ newer` into `out.len()` values (blocks of
+/// `len / out.len()` samples, oldest first) and z-score them.
+pub(crate) fn context_channel(older: &[f64], newer: &[f64], eps: f64, out: &mut [f32]) {
+    let w = out.len();
+    let block = (older.len() + newer.len()) / w;
+    let mut it = older.iter().chain(newer);
+    let mut sum = 0.0;
+    let mut sumsq = 0.0;
+    for _ in 0..w {
+        let mut acc = 0.0;
+        for _ in 0..block {
+            acc += it.next().copied().unwrap_or(0.0);
+        }
+        sum += acc / block as f64;
+    }
+    let n = w as f64;
+    let mean = sum / n;
+    // Second pass for the variance (two-pass, like `normalise_channel`).
+    let mut it = older.iter().chain(newer);
+    for _ in 0..w {
+        let mut acc = 0.0;
+        for _ in 0..block {
+            acc += it.next().copied().unwrap_or(0.0);
+        }
+        let d = acc / block as f64 - mean;
+        sumsq += d * d;
+    }
+    let var = sumsq / n;
+    let scale = 1.0 / (var.sqrt() + eps);
+    let mut it = older.iter().chain(newer);
+    for o in out.iter_mut() {
+        let mut acc = 0.0;
+        for _ in 0..block {
+            acc += it.next().copied().unwrap_or(0.0);
+        }
+        *o = ((acc / block as f64 - mean) * scale) as f32;
+    }
+}
+
 /// The raw feature channels of one recording, ready for window extraction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureSeries {
@@ -106,7 +145,9 @@ impl FeatureSeries {
         let mut channels = Vec::with_capacity(cfg.features.len());
         for f in &cfg.features {
             let ch = match f {
-                Feature::Envelope => envelope.iter().map(|&a| f64::from(a)).collect(),
+                Feature::Envelope | Feature::ContextEnvelope => {
+                    envelope.iter().map(|&a| f64::from(a)).collect()
+                }
                 Feature::PhaseDeviation => {
                     let mut d = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
                     phase.iter().map(|&p| d.push(f64::from(p))).collect()
@@ -155,8 +196,17 @@ impl FeatureSeries {
                 ),
             });
         }
-        for (ch, o) in self.channels.iter().zip(out.chunks_exact_mut(cfg.window)) {
-            normalise_channel(&ch[end - cfg.context..end], &[], cfg.norm_eps, o);
+        for ((ch, f), o) in self
+            .channels
+            .iter()
+            .zip(&cfg.features)
+            .zip(out.chunks_exact_mut(cfg.window))
+        {
+            let ctx = &ch[end - cfg.context..end];
+            match f {
+                Feature::ContextEnvelope => context_channel(ctx, &[], cfg.norm_eps, o),
+                _ => normalise_channel(ctx, &[], cfg.norm_eps, o),
+            }
         }
         Ok(())
     }
@@ -230,6 +280,28 @@ mod tests {
             s.window_ends(&cfg, 8),
             vec![32, 40, 48, 56, 64, 72, 80, 88, 96]
         );
+    }
+
+    #[test]
+    fn context_channel_is_zscored_block_means() {
+        let cfg = CnnConfig {
+            features: vec![Feature::ContextEnvelope],
+            ..tiny()
+        };
+        let env: Vec<f32> = (0..80).map(|i| ((i * i) % 17) as f32).collect();
+        let s = FeatureSeries::from_analytic(&cfg, &env, &vec![0.0; 80]).unwrap();
+        let mut out = vec![0.0; 8];
+        s.write_window(&cfg, 70, &mut out).unwrap();
+        // context [38, 70): 8 blocks of 4
+        let means: Vec<f64> = (0..8)
+            .map(|b| (0..4).map(|j| f64::from(env[38 + 4 * b + j])).sum::<f64>() / 4.0)
+            .collect();
+        let m = means.iter().sum::<f64>() / 8.0;
+        let sd = (means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 8.0).sqrt();
+        for (o, x) in out.iter().zip(&means) {
+            assert!((f64::from(*o) - (x - m) / (sd + cfg.norm_eps)).abs() < 1e-5);
+        }
+        assert!(CnnConfig { context: 33, ..cfg }.validate().is_err());
     }
 
     #[test]

@@ -14,7 +14,7 @@
 
 use crate::config::Feature;
 use crate::error::{check_finite, check_len, NnError, Result};
-use crate::features::{normalise_channel, PhaseDemod};
+use crate::features::{context_channel, normalise_channel, PhaseDemod};
 use crate::model::CnnModel;
 
 /// Windows staged before a forward pass.
@@ -121,7 +121,7 @@ impl StreamScorer {
             let psi = self.demod.push(f64::from(p));
             for (ring, f) in self.rings.iter_mut().zip(&features) {
                 ring[self.pos] = match f {
-                    Feature::Envelope => f64::from(a),
+                    Feature::Envelope | Feature::ContextEnvelope => f64::from(a),
                     Feature::PhaseDeviation => psi,
                 };
             }
@@ -143,10 +143,18 @@ impl StreamScorer {
         let cfg = self.model.config();
         let wl = self.model.window_len();
         let slot = &mut self.batch[self.staged * wl..(self.staged + 1) * wl];
-        for (ring, out) in self.rings.iter().zip(slot.chunks_exact_mut(cfg.window)) {
+        for ((ring, f), out) in self
+            .rings
+            .iter()
+            .zip(&cfg.features)
+            .zip(slot.chunks_exact_mut(cfg.window))
+        {
             // Oldest sample is at `pos` (the ring is full when a window is staged).
             let (newer, older) = ring.split_at(self.pos);
-            normalise_channel(older, newer, cfg.norm_eps, out);
+            match f {
+                Feature::ContextEnvelope => context_channel(older, newer, cfg.norm_eps, out),
+                _ => normalise_channel(older, newer, cfg.norm_eps, out),
+            }
         }
         self.staged += 1;
     }
