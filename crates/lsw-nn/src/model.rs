@@ -326,7 +326,7 @@ impl CnnModel {
         self.cnn.forward_t(&x, false)
     }
 
-    /// p(obstacle) = softmax(logits)[1] of every window into `out` (one per window).
+    /// `p(obstacle) = softmax(logits)[1]` of every window into `out` (one per window).
     ///
     /// # Errors
     /// As [`CnnModel::logits`]; `out` must hold exactly one value per window.
