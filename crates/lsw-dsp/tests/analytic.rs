@@ -3,27 +3,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
 
+mod common;
+
+use common::{f64s, fixture};
 use lsw_dsp::analytic::{
     hilbert_blocks, magnitude, BlockAnalytic, PhaseUnwrapper, StreamingAnalytic,
     StreamingAnalyticConfig,
 };
 use lsw_dsp::{Complex32, DspError};
 use proptest::prelude::*;
-use serde_json::Value;
-
-fn fixture(name: &str) -> Value {
-    let path = format!("{}/../../fixtures/dsp/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
-
-fn f64s(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
 
 /// Naive reference: analytic signal of one block by an O(N²) DFT in f64.
 fn naive_analytic(x: &[f32]) -> Vec<(f64, f64)> {

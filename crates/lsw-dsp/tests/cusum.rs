@@ -2,6 +2,9 @@
 //! fixtures/dsp/gen_analysis.py), batch/streaming equivalence and bad input.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
+mod common;
+
+use common::{f32s, f64s, usizes};
 use lsw_dsp::cusum::{cusum, ChangeDirection, CusumAlarm, CusumConfig, StreamingCusum};
 use lsw_dsp::DspError;
 use proptest::prelude::*;
@@ -9,29 +12,9 @@ use serde_json::Value;
 
 const CASES: [&str; 6] = ["ramp", "step", "sine", "envelope", "quiet", "walk"];
 
+/// The detecta fixture `fixtures/dsp/cusum_{name}.json`.
 fn fixture(name: &str) -> Value {
-    let path = format!(
-        "{}/../../fixtures/dsp/cusum_{name}.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
-
-fn f64s(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
-fn usizes(v: &Value) -> Vec<usize> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_u64().unwrap() as usize)
-        .collect()
+    common::fixture(&format!("cusum_{name}.json"))
 }
 
 #[test]
@@ -40,7 +23,7 @@ fn matches_detecta_on_every_fixture() {
     let mut worst_amp = 0.0f64;
     for name in CASES {
         let f = fixture(name);
-        let x: Vec<f32> = f64s(&f["x"]).iter().map(|&v| v as f32).collect();
+        let x = f32s(&f["x"]);
         let threshold = f["threshold"].as_f64().unwrap();
         let drift = f["drift"].as_f64().unwrap();
         for case in f["cases"].as_array().unwrap() {
@@ -94,7 +77,7 @@ fn matches_detecta_on_every_fixture() {
 #[test]
 fn f32_and_f64_inputs_agree() {
     let f = fixture("sine");
-    let x32: Vec<f32> = f64s(&f["x"]).iter().map(|&v| v as f32).collect();
+    let x32 = f32s(&f["x"]);
     let x64: Vec<f64> = x32.iter().map(|&v| f64::from(v)).collect();
     let cfg = CusumConfig {
         threshold: 1.0,

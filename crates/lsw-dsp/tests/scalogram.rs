@@ -8,24 +8,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
 
+mod common;
+
+use common::{f32s, f64s, fixture};
 use lsw_dsp::scalogram::{scalogram, Normalisation, Scalogram, ScalogramConfig};
 use lsw_dsp::DspError;
 use proptest::prelude::*;
-use serde_json::Value;
-
-fn fixture(name: &str) -> Value {
-    let path = format!("{}/../../fixtures/dsp/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
-
-fn f64s(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
 
 /// Worst per-row error relative to the row's pywt maximum, over the rows whose
 /// scale is at most `max_scale`; returns (worst, worst row's frequency).
@@ -36,7 +24,7 @@ fn compare(name: &str, smooth: bool, max_scale: f64) -> (f64, f64) {
 /// As [`compare`]; with `global`, relative to the whole matrix's maximum instead.
 fn compare_to(name: &str, smooth: bool, max_scale: f64, global: bool) -> (f64, f64) {
     let f = fixture(name);
-    let x: Vec<f32> = f64s(&f["x"]).iter().map(|&v| v as f32).collect();
+    let x = f32s(&f["x"]);
     let freqs = f64s(&f["frequencies"]);
     let cfg = ScalogramConfig {
         sample_rate: f["sample_rate"].as_f64().unwrap(),

@@ -4,30 +4,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::{f32s, f64s, fixture};
 use lsw_dsp::spectra::{
     select_carrier, transfer_function, welch, Spectrum, Welch, WelchConfig, DEFAULT_CARRIER_BAND,
 };
 use lsw_dsp::DspError;
 use proptest::prelude::*;
 use serde_json::Value;
-
-fn fixture(name: &str) -> Value {
-    let path = format!("{}/../../fixtures/dsp/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
-
-fn f64s(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
-fn f32s(v: &Value) -> Vec<f32> {
-    f64s(v).iter().map(|&x| x as f32).collect()
-}
 
 /// Max |got - want| relative to max |want|.
 fn rel_err(got: &[f64], want: &[f64]) -> f64 {
@@ -37,6 +22,15 @@ fn rel_err(got: &[f64], want: &[f64]) -> f64 {
         .zip(want)
         .fold(0.0f64, |m, (g, w)| m.max((g - w).abs()))
         / scale
+}
+
+/// The Welch configuration stored at the top level of a fixture.
+fn welch_config_of(f: &Value) -> WelchConfig {
+    WelchConfig {
+        sample_rate: f["sample_rate"].as_f64().unwrap(),
+        segment_len: f["segment_len"].as_u64().unwrap() as usize,
+        overlap: f["overlap"].as_u64().unwrap() as usize,
+    }
 }
 
 #[test]
@@ -75,11 +69,7 @@ fn welch_matches_scipy() {
 #[test]
 fn transfer_function_matches_scipy() {
     let f = fixture("tf_sweep.json");
-    let cfg = WelchConfig {
-        sample_rate: f["sample_rate"].as_f64().unwrap(),
-        segment_len: f["segment_len"].as_u64().unwrap() as usize,
-        overlap: f["overlap"].as_u64().unwrap() as usize,
-    };
+    let cfg = welch_config_of(&f);
     let (x, y) = (f32s(&f["x"]), f32s(&f["y"]));
     let mut w = Welch::new(&cfg).unwrap();
     let (pxx, pyy, pxy) = w.cross(&x, &y).unwrap();
@@ -129,11 +119,7 @@ fn carrier_from_the_sweep_fixture_is_the_link_resonance() {
     // flat noise floor: the carrier is the bin where the exact |b(z)/a(z)|² peaks in
     // 15-25 kHz, within one bin.
     let f = fixture("tf_sweep.json");
-    let cfg = WelchConfig {
-        sample_rate: f["sample_rate"].as_f64().unwrap(),
-        segment_len: f["segment_len"].as_u64().unwrap() as usize,
-        overlap: f["overlap"].as_u64().unwrap() as usize,
-    };
+    let cfg = welch_config_of(&f);
     let mut w = Welch::new(&cfg).unwrap();
     let x = f32s(&f["x"]);
     let tf = w.transfer_function(&x, &f32s(&f["y"])).unwrap();
@@ -241,6 +227,14 @@ fn grid(df: f64, n: usize) -> Vec<f64> {
     (0..n).map(|k| k as f64 * df).collect()
 }
 
+/// The spectrum `value(f)` on the frequencies `f`.
+fn on_grid(f: &[f64], value: impl Fn(f64) -> f64) -> Spectrum {
+    Spectrum {
+        frequencies_hz: f.to_vec(),
+        values: f.iter().map(|&x| value(x)).collect(),
+    }
+}
+
 #[test]
 fn carrier_selection_closed_form() {
     // 48 kHz span with 100 Hz bins. The link has a Lorentzian resonance at 21 kHz
@@ -251,17 +245,8 @@ fn carrier_selection_closed_form() {
     let lorentz = |x: f64, f0: f64, w: f64, h: f64| h / (1.0 + ((x - f0) / w).powi(2));
     let link =
         |x: f64| 1.0 + lorentz(x, 21_000.0, 400.0, 50.0) + lorentz(x, 30_000.0, 400.0, 500.0);
-    let response = Spectrum {
-        frequencies_hz: f.clone(),
-        values: f.iter().map(|&x| link(x)).collect(),
-    };
-    let noise = Spectrum {
-        frequencies_hz: f.clone(),
-        values: f
-            .iter()
-            .map(|&x| if (x - 21_000.0).abs() < 1.0 { 1e3 } else { 0.5 })
-            .collect(),
-    };
+    let response = on_grid(&f, link);
+    let noise = on_grid(&f, |x| if (x - 21_000.0).abs() < 1.0 { 1e3 } else { 0.5 });
     let c = select_carrier(&response, &noise, DEFAULT_CARRIER_BAND).unwrap();
     assert!(link(21_100.0) > link(20_900.0));
     assert_eq!(c.frequency_hz, 21_100.0);
@@ -280,20 +265,8 @@ fn carrier_selection_closed_form() {
     let c = select_carrier(&response, &flat, (15_000.0, 35_000.0)).unwrap();
     assert_eq!(c.frequency_hz, 30_000.0);
     // Ties go to the lower frequency: one symmetric resonance, a line on its peak.
-    let sym = Spectrum {
-        frequencies_hz: f.clone(),
-        values: f
-            .iter()
-            .map(|&x| 1.0 + lorentz(x, 20_000.0, 300.0, 10.0))
-            .collect(),
-    };
-    let line = Spectrum {
-        frequencies_hz: f.clone(),
-        values: f
-            .iter()
-            .map(|&x| if (x - 20_000.0).abs() < 1.0 { 1e3 } else { 1.0 })
-            .collect(),
-    };
+    let sym = on_grid(&f, |x| 1.0 + lorentz(x, 20_000.0, 300.0, 10.0));
+    let line = on_grid(&f, |x| if (x - 20_000.0).abs() < 1.0 { 1e3 } else { 1.0 });
     assert_eq!(sym.values[199], sym.values[201]);
     let c = select_carrier(&sym, &line, DEFAULT_CARRIER_BAND).unwrap();
     assert_eq!(c.frequency_hz, 19_900.0);
