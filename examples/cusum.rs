@@ -15,12 +15,15 @@
 //! 0.05 s) hold the band-pass and analytic-signal start-up transient and are not
 //! monitored; indices count from the first monitored sample.
 
+mod common;
+
 use std::io::Write as _;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
+use common::value;
 use lsw_dsp::cusum::{cusum, CusumConfig};
-use lsw_dsp::envelope::{decimate, extract, EnvelopeConfig};
+use lsw_dsp::envelope::decimate;
 use serde_json::json;
 
 const USAGE: &str = "\
@@ -47,15 +50,6 @@ struct Args {
     carrier_hz: f64,
     decimate: usize,
     skip_s: f64,
-}
-
-fn value<T: std::str::FromStr>(flag: &str, v: Option<String>) -> Result<T>
-where
-    T::Err: std::fmt::Display,
-{
-    let v = v.with_context(|| format!("{flag} needs a value"))?;
-    v.parse::<T>()
-        .map_err(|e| anyhow::anyhow!("{flag} {v}: {e}"))
 }
 
 /// `Ok(None)` means `--help` was asked for.
@@ -135,14 +129,8 @@ fn run(args: Args) -> Result<()> {
     let lower = args.input.to_ascii_lowercase();
     // (signal, seconds per monitored sample, seconds to subtract from i·dt, source)
     let (signal, dt, offset_s, source) = if lower.ends_with(".wav") {
-        let (samples, rate) = lsw_hw::wav::read_mono_with_rate(&args.input)
-            .with_context(|| format!("reading {}", args.input))?;
-        let cfg = EnvelopeConfig {
-            sample_rate: f64::from(rate),
-            carrier_hz: args.carrier_hz,
-            ..EnvelopeConfig::default()
-        };
-        let env = extract(&samples, &cfg).context("envelope extraction")?;
+        let (samples, rate) = common::read_wav(&args.input)?;
+        let env = common::carrier_envelope(&samples, rate, args.carrier_hz)?;
         let monitored = decimate(&env.envelope, args.decimate).context("decimation")?;
         let fs = f64::from(rate);
         let dt = args.decimate as f64 / fs;
@@ -204,21 +192,5 @@ fn run(args: Args) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match parse(std::env::args().skip(1)) {
-        Ok(None) => {
-            println!("{USAGE}");
-            ExitCode::SUCCESS
-        }
-        Ok(Some(args)) => match run(args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
-        },
-        Err(e) => {
-            eprintln!("error: {e:#}\n\n{USAGE}");
-            ExitCode::from(2)
-        }
-    }
+    common::exit_code(USAGE, parse(std::env::args().skip(1)), run, common::causes)
 }

@@ -12,10 +12,13 @@
 //! band-pass group delay (0.415 ms for the default design) is not. `phase` is the
 //! unwrapped phase deviation from the nominal carrier in radians.
 
+mod common;
+
 use std::fmt::Write as _;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
+use common::value;
 use lsw_dsp::envelope::{AnalyticMode, EnvelopeConfig, EnvelopeExtractor};
 
 const USAGE: &str = "\
@@ -40,15 +43,6 @@ struct Args {
     output: String,
     config: EnvelopeConfig,
     sample_rate: u32,
-}
-
-fn value<T: std::str::FromStr>(flag: &str, v: Option<String>) -> Result<T>
-where
-    T::Err: std::fmt::Display,
-{
-    let v = v.with_context(|| format!("{flag} needs a value"))?;
-    v.parse::<T>()
-        .map_err(|e| anyhow::anyhow!("{flag} {v}: {e}"))
 }
 
 /// `Ok(None)` means `--help` was asked for.
@@ -161,21 +155,5 @@ fn chain(e: &anyhow::Error) -> String {
 }
 
 fn main() -> ExitCode {
-    match parse(std::env::args().skip(1)) {
-        Ok(None) => {
-            println!("{USAGE}");
-            ExitCode::SUCCESS
-        }
-        Ok(Some(args)) => match run(args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {}", chain(&e));
-                ExitCode::FAILURE
-            }
-        },
-        Err(e) => {
-            eprintln!("error: {e:#}\n\n{USAGE}");
-            ExitCode::from(2)
-        }
-    }
+    common::exit_code(USAGE, parse(std::env::args().skip(1)), run, chain)
 }

@@ -13,11 +13,14 @@
 //! in dB below the image's maximum over `--range` dB (dark blue to yellow). No text is
 //! drawn (so no system font is needed); a one-line JSON summary goes to stdout.
 
+mod common;
+
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use lsw_dsp::envelope::{decimate, extract, EnvelopeConfig};
+use common::value;
+use lsw_dsp::envelope::decimate;
 use lsw_dsp::scalogram::{Normalisation, Scalogram, ScalogramConfig};
 use plotters::prelude::*;
 use serde_json::json;
@@ -50,15 +53,6 @@ struct Args {
     range_db: f64,
     norm: Normalisation,
     width: Option<u32>,
-}
-
-fn value<T: std::str::FromStr>(flag: &str, v: Option<String>) -> Result<T>
-where
-    T::Err: std::fmt::Display,
-{
-    let v = v.with_context(|| format!("{flag} needs a value"))?;
-    v.parse::<T>()
-        .map_err(|e| anyhow::anyhow!("{flag} {v}: {e}"))
 }
 
 /// `Ok(None)` means `--help` was asked for.
@@ -142,18 +136,9 @@ fn run(a: Args) -> Result<()> {
     if !a.input.to_ascii_lowercase().ends_with(".wav") {
         bail!("{}: expected a .wav file", a.input);
     }
-    let (samples, rate) = lsw_hw::wav::read_mono_with_rate(&a.input)
-        .with_context(|| format!("reading {}", a.input))?;
+    let (samples, rate) = common::read_wav(&a.input)?;
     let fs = f64::from(rate);
-    let env = extract(
-        &samples,
-        &EnvelopeConfig {
-            sample_rate: fs,
-            carrier_hz: a.carrier_hz,
-            ..EnvelopeConfig::default()
-        },
-    )
-    .context("envelope extraction")?;
+    let env = common::carrier_envelope(&samples, rate, a.carrier_hz)?;
     let factor = ((fs / a.rate).round() as usize).max(1);
     let mut x = decimate(&env.envelope, factor).context("decimation")?;
     let fs_env = fs / factor as f64;
@@ -220,21 +205,5 @@ fn run(a: Args) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match parse(std::env::args().skip(1)) {
-        Ok(None) => {
-            println!("{USAGE}");
-            ExitCode::SUCCESS
-        }
-        Ok(Some(args)) => match run(args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
-        },
-        Err(e) => {
-            eprintln!("error: {e:#}\n\n{USAGE}");
-            ExitCode::from(2)
-        }
-    }
+    common::exit_code(USAGE, parse(std::env::args().skip(1)), run, common::causes)
 }

@@ -6,9 +6,12 @@
 //!     [--carrier HZ] [--trials K] [--days D] [--negatives N]
 //! ```
 
+mod common;
+
 use std::process::ExitCode;
 
 use anyhow::{anyhow, bail, Context, Result};
+use common::{next_value, value_or};
 use lsw_sim::{write_dataset, Scenario, ScenarioOptions, SimConfig};
 
 const USAGE: &str = "\
@@ -38,10 +41,6 @@ struct Args {
     opt: ScenarioOptions,
 }
 
-fn value<'a>(it: &mut impl Iterator<Item = &'a String>, flag: &str) -> Result<&'a String> {
-    it.next().ok_or_else(|| anyhow!("{flag} needs a value"))
-}
-
 fn parse(args: &[String]) -> Result<Option<Args>> {
     let mut scenario = None;
     let mut seed = None;
@@ -51,50 +50,24 @@ fn parse(args: &[String]) -> Result<Option<Args>> {
     while let Some(a) = it.next() {
         match a.as_str() {
             "-h" | "--help" => return Ok(None),
-            "--scenario" => scenario = Some(value(&mut it, a)?.parse::<Scenario>()?),
+            "--scenario" => {
+                scenario = Some(next_value(a, it.next().cloned())?.parse::<Scenario>()?)
+            }
             "--seed" => {
-                let v = value(&mut it, a)?;
-                seed = Some(
-                    v.parse::<u64>()
-                        .with_context(|| format!("--seed {v}: not a non-negative integer"))?,
-                );
+                seed = Some(value_or::<u64>(
+                    a,
+                    it.next().cloned(),
+                    "not a non-negative integer",
+                )?)
             }
-            "--out" => out = Some(value(&mut it, a)?.clone()),
-            "--carrier" => {
-                let v = value(&mut it, a)?;
-                opt.carrier_hz = Some(
-                    v.parse()
-                        .with_context(|| format!("--carrier {v}: not a number"))?,
-                );
-            }
-            "--trials" => {
-                let v = value(&mut it, a)?;
-                opt.trials = Some(
-                    v.parse()
-                        .with_context(|| format!("--trials {v}: not a count"))?,
-                );
-            }
-            "--days" => {
-                let v = value(&mut it, a)?;
-                opt.days = Some(
-                    v.parse()
-                        .with_context(|| format!("--days {v}: not a count"))?,
-                );
-            }
+            "--out" => out = Some(next_value(a, it.next().cloned())?),
+            "--carrier" => opt.carrier_hz = Some(value_or(a, it.next().cloned(), "not a number")?),
+            "--trials" => opt.trials = Some(value_or(a, it.next().cloned(), "not a count")?),
+            "--days" => opt.days = Some(value_or(a, it.next().cloned(), "not a count")?),
             "--negatives" => {
-                let v = value(&mut it, a)?;
-                opt.negatives_per_day = Some(
-                    v.parse()
-                        .with_context(|| format!("--negatives {v}: not a count"))?,
-                );
+                opt.negatives_per_day = Some(value_or(a, it.next().cloned(), "not a count")?)
             }
-            "--duration" => {
-                let v = value(&mut it, a)?;
-                opt.duration_s = Some(
-                    v.parse()
-                        .with_context(|| format!("--duration {v}: not a number"))?,
-                );
-            }
+            "--duration" => opt.duration_s = Some(value_or(a, it.next().cloned(), "not a number")?),
             other => bail!("unknown argument `{other}` (see --help)"),
         }
     }
