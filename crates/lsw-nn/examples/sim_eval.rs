@@ -57,6 +57,10 @@ struct Args {
     features: Option<Vec<lsw_nn::Feature>>,
     epochs: Option<usize>,
     steps: Option<usize>,
+    dump: Option<PathBuf>,
+    norm: Option<lsw_nn::Normalisation>,
+    unit: Option<f64>,
+    order: Option<usize>,
 }
 
 fn parse() -> Result<Args> {
@@ -71,6 +75,10 @@ fn parse() -> Result<Args> {
         features: None,
         epochs: None,
         steps: None,
+        dump: None,
+        norm: None,
+        unit: None,
+        order: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -85,6 +93,16 @@ fn parse() -> Result<Args> {
             "--lr" => a.lr = Some(v()?.parse()?),
             "--epochs" => a.epochs = Some(v()?.parse()?),
             "--steps" => a.steps = Some(v()?.parse()?),
+            "--dump" => a.dump = Some(PathBuf::from(v()?)),
+            "--norm" => {
+                a.norm = Some(match v()?.as_str() {
+                    "zscore" => lsw_nn::Normalisation::ZScore,
+                    "carrier" => lsw_nn::Normalisation::CarrierRelative,
+                    n => bail!("unknown normalisation {n} (zscore, carrier)"),
+                })
+            }
+            "--unit" => a.unit = Some(v()?.parse()?),
+            "--order" => a.order = Some(v()?.parse()?),
             "--features" => {
                 a.features = Some(
                     v()?.split(',')
@@ -92,13 +110,16 @@ fn parse() -> Result<Args> {
                             "envelope" => Ok(lsw_nn::Feature::Envelope),
                             "phase" => Ok(lsw_nn::Feature::PhaseDeviation),
                             "context" => Ok(lsw_nn::Feature::ContextEnvelope),
-                            _ => bail!("unknown feature {f} (envelope, phase, context)"),
+                            "context_phase" => Ok(lsw_nn::Feature::ContextPhase),
+                            _ => bail!(
+                                "unknown feature {f} (envelope, phase, context, context_phase)"
+                            ),
                         })
                         .collect::<Result<_>>()?,
                 )
             }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--dump DIR]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),
@@ -314,6 +335,26 @@ fn cnn_eval(model: &CnnModel, seqs: &[LabeledSequence]) -> Result<Rates> {
     Ok(rates(&pred, &truth))
 }
 
+/// Write each recording's envelope and phase as raw little-endian f32 files
+/// (`{i}.env.f32`, `{i}.phase.f32`) and `index.json` (day, positive range, rates).
+fn dump(recs: &[Rec], dir: &std::path::Path) -> Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let mut index = Vec::new();
+    for (i, r) in recs.iter().enumerate() {
+        let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        std::fs::write(dir.join(format!("{i}.env.f32")), bytes(&r.envelope))?;
+        std::fs::write(dir.join(format!("{i}.phase.f32")), bytes(&r.phase))?;
+        index.push(serde_json::json!({"i": i, "day": r.day, "len": r.envelope.len(),
+            "positive": r.positive.as_ref().map(|p| [p.start, p.end]), "fs": r.fs, "carrier": r.carrier}));
+    }
+    std::fs::write(
+        dir.join("index.json"),
+        serde_json::to_string_pretty(&index)?,
+    )?;
+    eprintln!("dumped {} recordings to {}", recs.len(), dir.display());
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let a = parse()?;
     std::fs::create_dir_all(&a.out)?;
@@ -334,6 +375,10 @@ fn main() -> Result<()> {
             a.moving_trials,
             a.seed,
         )?;
+        if let Some(dir) = &a.dump {
+            dump(&recs, dir)?;
+            return Ok(());
+        }
         let (sr, info) = svm_eval(&recs, train_day, test_day)?;
         let fs = recs.first().map_or(96_000.0, |r| r.fs);
         let carrier = recs.first().map_or(19_000.0, |r| r.carrier);
@@ -344,6 +389,15 @@ fn main() -> Result<()> {
         };
         if let Some(f) = &a.features {
             cfg.features = f.clone();
+        }
+        if let Some(n) = a.norm {
+            cfg.normalisation = n;
+        }
+        if let Some(u) = a.unit {
+            cfg.relative_unit = u;
+        }
+        if let Some(o) = a.order {
+            cfg.detrend_order = o;
         }
         let mut tcfg = lsw_nn::TrainConfig {
             seed: a.seed,
@@ -400,7 +454,7 @@ fn main() -> Result<()> {
             "field-moving-arm-static-object  SVM (0.3 s windows, day 1 -> day 2): accuracy {:.2} %  balanced {:.2} %  (TPR {:.2} %, TNR {:.2} %)",
             100.0 * sr.accuracy, 100.0 * sr.balanced, 100.0 * sr.tpr, 100.0 * sr.tnr
         );
-        report.insert("moving_cnn".into(), serde_json::json!({"rates": cr, "epochs": rep.epochs.len(), "best_epoch": rep.best_epoch, "preset": format!("{:?}", a.preset)}));
+        report.insert("moving_cnn".into(), serde_json::json!({"rates": cr, "epochs": rep.epochs.len(), "best_epoch": rep.best_epoch, "preset": format!("{:?}", a.preset), "config": cfg}));
         report.insert(
             "moving_svm".into(),
             serde_json::json!({"rates": sr, "model": info}),

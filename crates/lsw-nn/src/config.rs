@@ -52,6 +52,39 @@ pub enum Feature {
     /// the network also sees the slow (10-20 Hz) ripple that a 0.01 s window cannot
     /// resolve. Z-scored over its own `window` values. Needs `context % window == 0`.
     ContextEnvelope,
+    /// Not in the paper: the same block-averaged context for the phase deviation `psi`.
+    /// Needs `context % window == 0`.
+    ContextPhase,
+}
+
+impl Feature {
+    /// True for the channels whose raw samples are the envelope (`envelope`,
+    /// `context_envelope`), false for the phase-deviation channels.
+    pub fn is_envelope(self) -> bool {
+        matches!(self, Self::Envelope | Self::ContextEnvelope)
+    }
+
+    /// True for the block-averaged whole-context channels.
+    pub fn is_context(self) -> bool {
+        matches!(self, Self::ContextEnvelope | Self::ContextPhase)
+    }
+}
+
+/// How each channel is scaled over its trailing normalisation context
+/// (see [`crate::features`] for the exact formulas).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalisation {
+    /// The paper: subtract the context mean, divide by the context's standard deviation
+    /// (+ `norm_eps`).
+    ZScore,
+    /// Not in the paper: subtract the context's least-squares polynomial trend of degree
+    /// `detrend_order` (the slow pose-driven swing), then divide the envelope by
+    /// `relative_unit` times the context's mean envelope (the carrier level) and the
+    /// phase deviation by `relative_unit` radians. A ripple of relative depth `r` on
+    /// the carrier then has amplitude `r / relative_unit` in every window, whatever the
+    /// size of the pose trend, the coupling or the day's gain.
+    CarrierRelative,
 }
 
 /// Which preset to start from.
@@ -113,8 +146,17 @@ pub struct CnnConfig {
     /// Normalisation context in samples (28 800 = 0.3 s), the trailing samples ending with
     /// the window's last sample; must be at least `window`.
     pub context: usize,
-    /// Added to the context standard deviation before dividing (in the channel's units).
+    /// Added to the context standard deviation (z-score) or to the divisor
+    /// (carrier-relative) before dividing, in the channel's units.
     pub norm_eps: f64,
+    /// How windows are scaled over their context (paper: `z_score`).
+    pub normalisation: Normalisation,
+    /// `carrier_relative` only: degree (0, 1 or 2) of the least-squares polynomial
+    /// trend fitted to the whole context and subtracted (2).
+    pub detrend_order: usize,
+    /// `carrier_relative` only: the relative envelope change (fraction of the carrier
+    /// level; for the phase, radians) that maps to 1.0 (1e-3).
+    pub relative_unit: f64,
     /// Number of Conv1d + batch norm + ReLU blocks (7).
     pub layers: usize,
     /// Output channels of every convolution (256).
@@ -140,6 +182,9 @@ impl Default for CnnConfig {
             window: PAPER_WINDOW,
             context: PAPER_CONTEXT,
             norm_eps: 1e-8,
+            normalisation: Normalisation::ZScore,
+            detrend_order: 2,
+            relative_unit: 1e-3,
             layers: PAPER_LAYERS,
             channels: PAPER_CHANNELS,
             kernel: PAPER_KERNEL,
@@ -252,12 +297,12 @@ impl CnnConfig {
                 format!("must be >= window ({})", self.window),
             ));
         }
-        if self.features.contains(&Feature::ContextEnvelope) && self.context % self.window != 0 {
+        if self.features.iter().any(|f| f.is_context()) && self.context % self.window != 0 {
             return Err(NnError::invalid(
                 "context",
                 self.context as f64,
                 format!(
-                    "context_envelope needs context to be a multiple of window ({})",
+                    "context channels need context to be a multiple of window ({})",
                     self.window
                 ),
             ));
@@ -267,6 +312,27 @@ impl CnnConfig {
                 "norm_eps",
                 self.norm_eps,
                 "must be finite and >= 0",
+            ));
+        }
+        if self.detrend_order > 2 {
+            return Err(NnError::invalid(
+                "detrend_order",
+                self.detrend_order as f64,
+                "must be 0, 1 or 2",
+            ));
+        }
+        if self.context <= self.detrend_order {
+            return Err(NnError::invalid(
+                "context",
+                self.context as f64,
+                "must exceed detrend_order",
+            ));
+        }
+        if !(self.relative_unit.is_finite() && self.relative_unit > 0.0) {
+            return Err(NnError::invalid(
+                "relative_unit",
+                self.relative_unit,
+                "must be finite and > 0",
             ));
         }
         if self.layers == 0 {

@@ -18,10 +18,25 @@
 //! `x'[n] = (x[n] - mean) / (std + norm_eps)`.
 //! A window needs `e >= C`: the first window of a recording ends at sample `C - 1`.
 //!
+//! **Carrier-relative normalisation** (`Normalisation::CarrierRelative`, not in the
+//! paper). With `u_i = 2 i / (C - 1) - 1` (`i = 0..C` over the context, so `u` runs from
+//! -1 to 1), fit the least-squares polynomial `p(u) = c_0 + c_1 u + c_2 u^2` of degree
+//! `detrend_order` to the context (f64 normal equations), and form the residual
+//! `r_i = x_i - p(u_i)`. The divisor is `D = relative_unit * |mean(context)| + norm_eps`
+//! for the envelope and `D = relative_unit + norm_eps` for the phase deviation; the window
+//! is `x'[j] = r_{C - W + j} / D`. This removes the slow pose-driven swing but keeps the
+//! ripple's depth relative to the carrier: a ripple `a = A (1 + m sin(...))` maps to
+//! `(m / relative_unit) sin(...)` whatever `A`.
+//!
+//! **Context channels** (`ContextEnvelope`, `ContextPhase`): the context is cut into `W`
+//! consecutive blocks of `C / W` samples, oldest first, and each block is averaged; with
+//! `ZScore` the `W` block means are z-scored with their own mean and population std; with
+//! `CarrierRelative` the block means of the residual `r_i` are divided by `D`.
+//!
 //! Windows are laid out channel-major: `[c * W + i]` for channel `c`, sample `i`, and a
 //! batch of `N` windows is `N * channels * W` values, i.e. the `[N, channels, W]` tensor.
 
-use crate::config::{CnnConfig, Feature};
+use crate::config::{CnnConfig, Feature, Normalisation};
 use crate::error::{check_finite, check_len, NnError, Result};
 
 /// Removes the carrier from a stream of instantaneous phases and unwraps it.
@@ -125,6 +140,123 @@ pub(crate) fn context_channel(older: &[f64], newer: &[f64], eps: f64, out: &mut 
     }
 }
 
+/// Normalise one channel (`feature`) of the window whose context is `older ++ newer`
+/// into `out` (`window` values), as `cfg.normalisation` says.
+pub(crate) fn normalise(
+    cfg: &CnnConfig,
+    feature: Feature,
+    older: &[f64],
+    newer: &[f64],
+    out: &mut [f32],
+) {
+    match (cfg.normalisation, feature.is_context()) {
+        (Normalisation::ZScore, false) => normalise_channel(older, newer, cfg.norm_eps, out),
+        (Normalisation::ZScore, true) => context_channel(older, newer, cfg.norm_eps, out),
+        (Normalisation::CarrierRelative, ctx) => {
+            carrier_relative(cfg, feature.is_envelope(), ctx, older, newer, out)
+        }
+    }
+}
+
+/// Least-squares polynomial trend of degree `order` (<= 2) of `x` over
+/// `u_i = 2 i / (n - 1) - 1`; returns `[c_0, c_1, c_2]` (unused terms 0) and the mean.
+fn fit_trend(older: &[f64], newer: &[f64], order: usize) -> ([f64; 3], f64) {
+    let n = older.len() + newer.len();
+    let du = if n > 1 { 2.0 / (n - 1) as f64 } else { 0.0 };
+    let u_of = |i: usize| if n > 1 { i as f64 * du - 1.0 } else { 0.0 };
+    // Moments S_k = sum u^k (k = 0..4) and T_k = sum u^k x (k = 0..2).
+    let mut s = [0.0f64; 5];
+    let mut t = [0.0f64; 3];
+    for (i, &x) in older.iter().chain(newer).enumerate() {
+        let u = u_of(i);
+        let u2 = u * u;
+        s[0] += 1.0;
+        s[1] += u;
+        s[2] += u2;
+        s[3] += u2 * u;
+        s[4] += u2 * u2;
+        t[0] += x;
+        t[1] += u * x;
+        t[2] += u2 * x;
+    }
+    let mean = if n > 0 { t[0] / n as f64 } else { 0.0 };
+    let k = order.min(2) + 1;
+    // Normal equations A c = t with A[r][c] = S_{r + c}; Gaussian elimination with
+    // partial pivoting (at most 3 x 3).
+    let mut a = [[0.0f64; 4]; 3];
+    for r in 0..k {
+        a[r][..k].copy_from_slice(&s[r..r + k]);
+        a[r][3] = t[r];
+    }
+    for col in 0..k {
+        let piv = (col..k)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
+        a.swap(col, piv);
+        let d = a[col][col];
+        if d.abs() < 1e-300 {
+            continue;
+        }
+        let pivot_row = a[col];
+        for (r, row) in a.iter_mut().enumerate().take(k) {
+            if r != col {
+                let f = row[col] / d;
+                for (x, p) in row.iter_mut().zip(&pivot_row).skip(col) {
+                    *x -= f * p;
+                }
+            }
+        }
+    }
+    let mut coef = [0.0f64; 3];
+    for (r, c) in coef.iter_mut().enumerate().take(k) {
+        let d = a[r][r];
+        *c = if d.abs() < 1e-300 { 0.0 } else { a[r][3] / d };
+    }
+    (coef, mean)
+}
+
+/// `CarrierRelative` normalisation of one channel (see the module docs).
+fn carrier_relative(
+    cfg: &CnnConfig,
+    envelope: bool,
+    context: bool,
+    older: &[f64],
+    newer: &[f64],
+    out: &mut [f32],
+) {
+    let n = older.len() + newer.len();
+    let (c, mean) = fit_trend(older, newer, cfg.detrend_order);
+    let level = if envelope { mean.abs() } else { 1.0 };
+    let scale = 1.0 / (cfg.relative_unit * level + cfg.norm_eps);
+    let du = if n > 1 { 2.0 / (n - 1) as f64 } else { 0.0 };
+    let resid = |i: usize, x: f64| {
+        let u = if n > 1 { i as f64 * du - 1.0 } else { 0.0 };
+        x - (c[0] + u * (c[1] + u * c[2]))
+    };
+    let w = out.len();
+    if context {
+        let block = n / w.max(1);
+        let mut it = older.iter().chain(newer).enumerate();
+        for o in out.iter_mut() {
+            let mut acc = 0.0;
+            for _ in 0..block {
+                if let Some((i, &x)) = it.next() {
+                    acc += resid(i, x);
+                }
+            }
+            *o = (acc / block.max(1) as f64 * scale) as f32;
+        }
+    } else {
+        let skip = n - w;
+        for (o, (i, &x)) in out
+            .iter_mut()
+            .zip(older.iter().chain(newer).enumerate().skip(skip))
+        {
+            *o = (resid(i, x) * scale) as f32;
+        }
+    }
+}
+
 /// The raw feature channels of one recording, ready for window extraction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureSeries {
@@ -148,7 +280,7 @@ impl FeatureSeries {
                 Feature::Envelope | Feature::ContextEnvelope => {
                     envelope.iter().map(|&a| f64::from(a)).collect()
                 }
-                Feature::PhaseDeviation => {
+                Feature::PhaseDeviation | Feature::ContextPhase => {
                     let mut d = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
                     phase.iter().map(|&p| d.push(f64::from(p))).collect()
                 }
@@ -202,11 +334,7 @@ impl FeatureSeries {
             .zip(&cfg.features)
             .zip(out.chunks_exact_mut(cfg.window))
         {
-            let ctx = &ch[end - cfg.context..end];
-            match f {
-                Feature::ContextEnvelope => context_channel(ctx, &[], cfg.norm_eps, o),
-                _ => normalise_channel(ctx, &[], cfg.norm_eps, o),
-            }
+            normalise(cfg, *f, &ch[end - cfg.context..end], &[], o);
         }
         Ok(())
     }
@@ -302,6 +430,115 @@ mod tests {
             assert!((f64::from(*o) - (x - m) / (sd + cfg.norm_eps)).abs() < 1e-5);
         }
         assert!(CnnConfig { context: 33, ..cfg }.validate().is_err());
+    }
+
+    fn carrier(order: usize, features: Vec<Feature>) -> CnnConfig {
+        CnnConfig {
+            window: 16,
+            context: 64,
+            layers: 2,
+            channels: 4,
+            carrier_hz: 0.0,
+            features,
+            normalisation: Normalisation::CarrierRelative,
+            detrend_order: order,
+            relative_unit: 1e-3,
+            ..CnnConfig::paper()
+        }
+    }
+
+    #[test]
+    fn carrier_relative_removes_polynomial_trends() {
+        // A pure quadratic envelope and phase: the degree-2 fit leaves nothing.
+        let n = 200;
+        let env: Vec<f32> = (0..n)
+            .map(|i| {
+                let t = i as f32 / n as f32;
+                2.0 + 0.5 * t - 0.3 * t * t
+            })
+            .collect();
+        let ph: Vec<f32> = (0..n).map(|i| 0.01 * i as f32).collect();
+        for feats in [
+            vec![Feature::Envelope, Feature::PhaseDeviation],
+            vec![Feature::ContextEnvelope, Feature::ContextPhase],
+        ] {
+            let cfg = carrier(2, feats);
+            let s = FeatureSeries::from_analytic(&cfg, &env, &ph).unwrap();
+            let mut out = vec![0.0; 32];
+            s.write_window(&cfg, 150, &mut out).unwrap();
+            // f32 input rounding (~1e-7 of 2.0) over a 2e-3 divisor: < 1e-3 units.
+            assert!(out.iter().all(|v| v.abs() < 2e-3), "{out:?}");
+        }
+        // Degree 1 removes a line but not the curvature; degree 0 only the mean.
+        let cfg1 = carrier(1, vec![Feature::Envelope, Feature::PhaseDeviation]);
+        let s = FeatureSeries::from_analytic(&cfg1, &env, &ph).unwrap();
+        let mut out = vec![0.0; 32];
+        s.write_window(&cfg1, 150, &mut out).unwrap();
+        assert!(out[..16].iter().any(|v| v.abs() > 1.0));
+        assert!(
+            out[16..].iter().all(|v| v.abs() < 0.1),
+            "a line in psi is removed"
+        );
+    }
+
+    #[test]
+    fn carrier_relative_keeps_ripple_depth() {
+        // a = A (1 + m sin(2 pi n / P)) on a quadratic trend-free carrier: after removing
+        // the mean (order 0) the window is (m / unit) sin(...) * A / mean = m / unit * sin,
+        // whatever the gain A.
+        let (m, period) = (3e-3f64, 16.0f64);
+        for gain in [0.2f64, 5.0] {
+            let env: Vec<f32> = (0..256)
+                .map(|i| {
+                    (gain * (1.0 + m * (std::f64::consts::TAU * i as f64 / period).sin())) as f32
+                })
+                .collect();
+            let cfg = carrier(0, vec![Feature::Envelope]);
+            let s = FeatureSeries::from_analytic(&cfg, &env, &vec![0.0; 256]).unwrap();
+            let mut out = vec![0.0; 16];
+            // context [64, 128) holds whole periods: its mean is exactly `gain`.
+            s.write_window(&cfg, 128, &mut out).unwrap();
+            for (j, o) in out.iter().enumerate() {
+                let n = 112 + j;
+                let want = m / 1e-3 * (std::f64::consts::TAU * n as f64 / period).sin();
+                assert!(
+                    (f64::from(*o) - want).abs() < 2e-3 * (1.0 + 1.0 / gain),
+                    "{j}: {o} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn carrier_relative_context_blocks_and_streaming_agree() {
+        let cfg = carrier(
+            2,
+            vec![
+                Feature::Envelope,
+                Feature::PhaseDeviation,
+                Feature::ContextEnvelope,
+                Feature::ContextPhase,
+            ],
+        );
+        let env: Vec<f32> = (0..300)
+            .map(|i| 1.0 + 0.01 * ((i * 7) % 13) as f32 + 0.001 * i as f32)
+            .collect();
+        let ph: Vec<f32> = (0..300).map(|i| ((i * 3) % 11) as f32 * 0.01).collect();
+        let s = FeatureSeries::from_analytic(&cfg, &env, &ph).unwrap();
+        let mut out = vec![0.0; 64];
+        s.write_window(&cfg, 200, &mut out).unwrap();
+        // The context channel is the block mean of the residual of the window channel's
+        // fit: block 15 (the last 4 samples) equals the mean of the window's last 4.
+        let last4: f64 = out[12..16].iter().map(|&v| f64::from(v)).sum::<f64>() / 4.0;
+        assert!((f64::from(out[32 + 15]) - last4).abs() < 1e-3);
+        let last4p: f64 = out[28..32].iter().map(|&v| f64::from(v)).sum::<f64>() / 4.0;
+        assert!((f64::from(out[48 + 15]) - last4p).abs() < 1e-3);
+        // Degree-2 least squares: the residual over the whole context sums to zero, so
+        // the block means of the context channels do too.
+        for c in [2, 3] {
+            let sum: f32 = out[c * 16..(c + 1) * 16].iter().sum();
+            assert!(sum.abs() < 1e-2 * 16.0, "channel {c}: {sum}");
+        }
     }
 
     #[test]

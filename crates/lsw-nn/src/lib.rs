@@ -35,7 +35,7 @@ pub mod train;
 
 pub use candle_core::Device;
 pub use checkpoint::{Checkpoint, EpochMetrics, TrainingMeta};
-pub use config::{CnnConfig, Feature, Preset, TrainConfig};
+pub use config::{CnnConfig, Feature, Normalisation, Preset, TrainConfig};
 pub use error::{NnError, Result};
 pub use features::{FeatureSeries, PhaseDemod};
 pub use model::{Cnn, CnnModel};

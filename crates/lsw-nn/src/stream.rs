@@ -2,8 +2,9 @@
 //! window out.
 //!
 //! The normalisation context is **causal, the trailing 0.3 s**: a window ending at sample
-//! `n` (inclusive) is z-scored with the mean and standard deviation of samples
-//! `n - C + 1 ..= n` (C = 28 800), exactly as [`crate::features::FeatureSeries::write_window`]
+//! `n` (inclusive) is normalised over samples `n - C + 1 ..= n` (C = 28 800; z-scored
+//! with their mean and standard deviation by default, or carrier-relative, see
+//! [`crate::features`]), exactly as [`crate::features::FeatureSeries::write_window`]
 //! does offline. Windows end every `window` samples (hop = window, non-overlapping), the
 //! first one at sample `C - 1` (after the first 0.3 s); before that nothing is emitted.
 //!
@@ -12,9 +13,8 @@
 //! end of each `process` call (or when the batch buffer is full). Nothing in this module
 //! allocates per block; candle's forward pass allocates its own tensors.
 
-use crate::config::Feature;
 use crate::error::{check_finite, check_len, NnError, Result};
-use crate::features::{context_channel, normalise_channel, PhaseDemod};
+use crate::features::{normalise, PhaseDemod};
 use crate::model::CnnModel;
 
 /// Windows staged before a forward pass.
@@ -120,10 +120,7 @@ impl StreamScorer {
         for (&a, &p) in envelope.iter().zip(phase) {
             let psi = self.demod.push(f64::from(p));
             for (ring, f) in self.rings.iter_mut().zip(&features) {
-                ring[self.pos] = match f {
-                    Feature::Envelope | Feature::ContextEnvelope => f64::from(a),
-                    Feature::PhaseDeviation => psi,
-                };
+                ring[self.pos] = if f.is_envelope() { f64::from(a) } else { psi };
             }
             self.pos = (self.pos + 1) % context as usize;
             self.seen += 1;
@@ -151,10 +148,7 @@ impl StreamScorer {
         {
             // Oldest sample is at `pos` (the ring is full when a window is staged).
             let (newer, older) = ring.split_at(self.pos);
-            match f {
-                Feature::ContextEnvelope => context_channel(older, newer, cfg.norm_eps, out),
-                _ => normalise_channel(older, newer, cfg.norm_eps, out),
-            }
+            normalise(cfg, *f, older, newer, out);
         }
         self.staged += 1;
     }

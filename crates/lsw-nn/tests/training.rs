@@ -320,6 +320,22 @@ fn streaming_equals_batch_scoring_for_any_block_split() {
         channels: 8,
         ..CnnConfig::paper()
     };
+    check_stream_vs_batch(&cfg);
+    // The carrier-relative normalisation with every feature, context channels included.
+    check_stream_vs_batch(&CnnConfig {
+        features: vec![
+            lsw_nn::Feature::Envelope,
+            lsw_nn::Feature::PhaseDeviation,
+            lsw_nn::Feature::ContextEnvelope,
+            lsw_nn::Feature::ContextPhase,
+        ],
+        normalisation: lsw_nn::Normalisation::CarrierRelative,
+        ..cfg
+    });
+}
+
+fn check_stream_vs_batch(cfg: &CnnConfig) {
+    let cfg = cfg.clone();
     let m = CnnModel::new(&cfg, 21, &Device::Cpu).unwrap();
     let n = 1500;
     let mut rng = ChaCha8Rng::seed_from_u64(8);
