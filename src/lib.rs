@@ -9,6 +9,7 @@
 //! | [`dsp`] | `lsw-dsp` | band-pass, analytic signal, envelope and phase, CUSUM, scalogram, spectra |
 //! | [`hw`] | `lsw-hw` | exciter, recorder, stop-sink and joint-state traits; WAV; dataset format |
 //! | [`sim`] | `lsw-sim` | the physics-grounded rig simulator |
+//! | [`nn`] | `lsw-nn` | the paper's 1D CNN (candle): training, checkpoints, inference; the RBF-SVM baseline |
 //! | [`detect`] | `lsw-detect` | sliding-window and CUSUM detectors, ROC, evaluation protocol |
 //!
 //! The examples in `examples/` are the runnable entry points; `docs/architecture.md`
@@ -17,4 +18,5 @@
 pub use lsw_detect as detect;
 pub use lsw_dsp as dsp;
 pub use lsw_hw as hw;
+pub use lsw_nn as nn;
 pub use lsw_sim as sim;
