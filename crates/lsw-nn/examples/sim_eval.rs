@@ -3,7 +3,14 @@
 //! ```text
 //! cargo run --release -p lsw-nn --example sim_eval -- [--seed 1] [--static-trials 4]
 //!     [--moving-trials 60] [--preset fast|paper] [--out target/sim_eval] [--only static|moving]
+//!     [--lr X] [--epochs N] [--steps N] [--patience N]
+//!     [--features envelope,phase,context,context_phase] [--norm zscore|carrier]
+//!     [--unit X] [--order N] [--dump DIR]
 //! ```
+//!
+//! `--features`, `--norm`, `--unit`, `--order` set `CnnConfig::features`,
+//! `normalisation`, `relative_unit`, `detrend_order`; `--dump DIR` writes the moving-arm
+//! recordings' envelope and phase (raw little-endian f32) and `index.json`, then exits.
 //!
 //! * `field-static-arm`: SVM (RBF, C and gamma by 5-fold CV on day 1 only) on 0.3 s
 //!   windows, train day 1, test day 2; TPR and TNR.
@@ -61,6 +68,7 @@ struct Args {
     norm: Option<lsw_nn::Normalisation>,
     unit: Option<f64>,
     order: Option<usize>,
+    patience: Option<usize>,
 }
 
 fn parse() -> Result<Args> {
@@ -79,6 +87,7 @@ fn parse() -> Result<Args> {
         norm: None,
         unit: None,
         order: None,
+        patience: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -103,6 +112,7 @@ fn parse() -> Result<Args> {
             }
             "--unit" => a.unit = Some(v()?.parse()?),
             "--order" => a.order = Some(v()?.parse()?),
+            "--patience" => a.patience = Some(v()?.parse()?),
             "--features" => {
                 a.features = Some(
                     v()?.split(',')
@@ -119,7 +129,7 @@ fn parse() -> Result<Args> {
                 )
             }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--dump DIR]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--patience N] [--dump DIR]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),
@@ -408,6 +418,9 @@ fn main() -> Result<()> {
         }
         if let Some(e) = a.epochs {
             tcfg.max_epochs = e;
+        }
+        if let Some(p) = a.patience {
+            tcfg.patience = p;
         }
         if let Some(st) = a.steps {
             tcfg.steps_per_epoch = st;
