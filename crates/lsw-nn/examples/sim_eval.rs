@@ -5,8 +5,11 @@
 //!     [--moving-trials 60] [--preset fast|paper] [--out target/sim_eval] [--only static|moving]
 //!     [--lr X] [--epochs N] [--steps N] [--patience N]
 //!     [--features envelope,phase,context,context_phase] [--norm zscore|carrier]
-//!     [--unit X] [--order N] [--dump DIR]
+//!     [--unit X] [--order N] [--dump DIR] [--resume OUT/cnn/last]
 //! ```
+//!
+//! `--resume` continues a CNN run exactly from its `last` checkpoint (network and training
+//! config from the checkpoint; `--epochs` raises the epoch limit).
 //!
 //! `--features`, `--norm`, `--unit`, `--order` set `CnnConfig::features`,
 //! `normalisation`, `relative_unit`, `detrend_order`; `--dump DIR` writes the moving-arm
@@ -69,6 +72,7 @@ struct Args {
     unit: Option<f64>,
     order: Option<usize>,
     patience: Option<usize>,
+    resume: Option<PathBuf>,
 }
 
 fn parse() -> Result<Args> {
@@ -88,6 +92,7 @@ fn parse() -> Result<Args> {
         unit: None,
         order: None,
         patience: None,
+        resume: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -113,6 +118,7 @@ fn parse() -> Result<Args> {
             "--unit" => a.unit = Some(v()?.parse()?),
             "--order" => a.order = Some(v()?.parse()?),
             "--patience" => a.patience = Some(v()?.parse()?),
+            "--resume" => a.resume = Some(PathBuf::from(v()?)),
             "--features" => {
                 a.features = Some(
                     v()?.split(',')
@@ -129,7 +135,7 @@ fn parse() -> Result<Args> {
                 )
             }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--patience N] [--dump DIR]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--patience N] [--resume DIR] [--dump DIR]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),
@@ -425,11 +431,25 @@ fn main() -> Result<()> {
         if let Some(st) = a.steps {
             tcfg.steps_per_epoch = st;
         }
+        let resumed = match &a.resume {
+            Some(dir) => {
+                let mut t = Trainer::resume(dir, &Device::Cpu)?;
+                if let Some(e) = a.epochs {
+                    t.set_max_epochs(e);
+                }
+                cfg = t.model().config().clone();
+                Some(t)
+            }
+            None => None,
+        };
         let day1 = sequences(&recs, train_day, &cfg)?;
         let test = sequences(&recs, test_day, &cfg)?;
         drop(recs);
         let (train, val) = split_validation(&day1, 0.2, a.seed);
-        let mut t = Trainer::new(&cfg, &tcfg, &Device::Cpu)?;
+        let mut t = match resumed {
+            Some(t) => t,
+            None => Trainer::new(&cfg, &tcfg, &Device::Cpu)?,
+        };
         t.describe(
             "lsw-sim field-moving-arm-static-object",
             format!(
