@@ -254,23 +254,7 @@ impl CnnConfig {
     /// # Errors
     /// [`NnError::InvalidConfig`] or [`NnError::LayerTooShort`].
     pub fn validate(&self) -> Result<()> {
-        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return Err(NnError::invalid(
-                "sample_rate_hz",
-                self.sample_rate_hz,
-                "must be finite and > 0",
-            ));
-        }
-        if !(self.carrier_hz.is_finite()
-            && self.carrier_hz >= 0.0
-            && self.carrier_hz < self.sample_rate_hz / 2.0)
-        {
-            return Err(NnError::invalid(
-                "carrier_hz",
-                self.carrier_hz,
-                "must be in [0, sample_rate_hz / 2)",
-            ));
-        }
+        validate_rate_and_carrier(self.sample_rate_hz, self.carrier_hz)?;
         if self.features.is_empty() {
             return Err(NnError::invalid(
                 "features",
@@ -497,6 +481,29 @@ impl TrainConfig {
         }
         Ok(())
     }
+}
+
+/// Checks the sample rate and carrier shared by the CNN and SVM feature configs:
+/// `sample_rate_hz` finite and > 0, `carrier_hz` in `[0, sample_rate_hz / 2)`.
+///
+/// # Errors
+/// [`NnError::InvalidConfig`] naming the offending field.
+pub(crate) fn validate_rate_and_carrier(sample_rate_hz: f64, carrier_hz: f64) -> Result<()> {
+    if !(sample_rate_hz.is_finite() && sample_rate_hz > 0.0) {
+        return Err(NnError::invalid(
+            "sample_rate_hz",
+            sample_rate_hz,
+            "must be finite and > 0",
+        ));
+    }
+    if !(carrier_hz.is_finite() && carrier_hz >= 0.0 && carrier_hz < sample_rate_hz / 2.0) {
+        return Err(NnError::invalid(
+            "carrier_hz",
+            carrier_hz,
+            "must be in [0, sample_rate_hz / 2)",
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

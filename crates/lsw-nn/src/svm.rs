@@ -36,7 +36,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{PAPER_CARRIER_HZ, PAPER_CONTEXT, PAPER_SAMPLE_RATE_HZ};
+use crate::config::{
+    validate_rate_and_carrier, PAPER_CARRIER_HZ, PAPER_CONTEXT, PAPER_SAMPLE_RATE_HZ,
+};
 use crate::error::{check_finite, check_len, NnError, Result};
 use crate::features::PhaseDemod;
 
@@ -93,23 +95,7 @@ impl SvmFeatureConfig {
     /// # Errors
     /// [`NnError::InvalidConfig`].
     pub fn validate(&self) -> Result<()> {
-        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return Err(NnError::invalid(
-                "sample_rate_hz",
-                self.sample_rate_hz,
-                "must be finite and > 0",
-            ));
-        }
-        if !(self.carrier_hz.is_finite()
-            && self.carrier_hz >= 0.0
-            && self.carrier_hz < self.sample_rate_hz / 2.0)
-        {
-            return Err(NnError::invalid(
-                "carrier_hz",
-                self.carrier_hz,
-                "must be in [0, sample_rate_hz / 2)",
-            ));
-        }
+        validate_rate_and_carrier(self.sample_rate_hz, self.carrier_hz)?;
         if !(self.decimate_to_hz.is_finite()
             && self.decimate_to_hz > 0.0
             && self.decimate_to_hz <= self.sample_rate_hz)
