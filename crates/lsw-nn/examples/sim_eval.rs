@@ -5,14 +5,17 @@
 //!     [--moving-trials 60] [--preset fast|paper] [--out target/sim_eval] [--only static|moving]
 //!     [--lr X] [--epochs N] [--steps N] [--patience N]
 //!     [--features envelope,phase,context,context_phase] [--norm zscore|carrier]
-//!     [--unit X] [--order N] [--dump DIR] [--resume OUT/cnn/last]
+//!     [--unit X] [--order N] [--cosine FINAL_FRACTION] [--recal BATCHES]
+//!     [--dump DIR] [--resume OUT/cnn/last]
 //! ```
 //!
 //! `--resume` continues a CNN run exactly from its `last` checkpoint (network and training
 //! config from the checkpoint; `--epochs` raises the epoch limit).
 //!
 //! `--features`, `--norm`, `--unit`, `--order` set `CnnConfig::features`,
-//! `normalisation`, `relative_unit`, `detrend_order`; `--dump DIR` writes the moving-arm
+//! `normalisation`, `relative_unit`, `detrend_order`; `--cosine F` sets
+//! `TrainConfig::lr_schedule` to a cosine decay to `F` times the learning rate, `--recal N`
+//! sets `bn_recalibration_batches`; `--dump DIR` writes the moving-arm
 //! recordings' envelope and phase (raw little-endian f32) and `index.json`, then exits.
 //!
 //! * `field-static-arm`: SVM (RBF, C and gamma by 5-fold CV on day 1 only) on 0.3 s
@@ -41,6 +44,11 @@ use lsw_nn::{
     Trainer,
 };
 use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, Simulator};
+
+/// Seconds dropped at the start of every obstacle-free recording: the band-pass filter's
+/// start-up transient (about 3 ms to settle below 1e-3 of the carrier) must not enter
+/// a negative window's context.
+const WARMUP_S: f64 = 0.02;
 
 /// Seconds before impact where the positive window starts and ends.
 const POS_START_S: f64 = 0.5;
@@ -73,6 +81,8 @@ struct Args {
     order: Option<usize>,
     patience: Option<usize>,
     resume: Option<PathBuf>,
+    cosine: Option<f64>,
+    recal: Option<usize>,
 }
 
 fn parse() -> Result<Args> {
@@ -93,6 +103,8 @@ fn parse() -> Result<Args> {
         order: None,
         patience: None,
         resume: None,
+        cosine: None,
+        recal: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -119,6 +131,8 @@ fn parse() -> Result<Args> {
             "--order" => a.order = Some(v()?.parse()?),
             "--patience" => a.patience = Some(v()?.parse()?),
             "--resume" => a.resume = Some(PathBuf::from(v()?)),
+            "--cosine" => a.cosine = Some(v()?.parse()?),
+            "--recal" => a.recal = Some(v()?.parse()?),
             "--features" => {
                 a.features = Some(
                     v()?.split(',')
@@ -135,7 +149,7 @@ fn parse() -> Result<Args> {
                 )
             }
             "--help" | "-h" => {
-                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--patience N] [--resume DIR] [--dump DIR]");
+                println!("sim_eval [--seed N] [--static-trials N] [--moving-trials N] [--preset fast|paper] [--out DIR] [--only static|moving] [--lr X] [--epochs N] [--steps N] [--features envelope,phase,context,context_phase] [--norm zscore|carrier] [--unit X] [--order N] [--patience N] [--cosine FINAL_FRACTION] [--recal BATCHES] [--resume DIR] [--dump DIR]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k}"),
@@ -199,7 +213,7 @@ fn simulate(scenario: Scenario, trials: usize, seed: u64) -> Result<Vec<Rec>> {
                             }
                             (lo, Some((a - lo)..(b - lo)))
                         }
-                        None => (0, None),
+                        None => (((WARMUP_S * fs).round() as usize).min(env.len()), None),
                     };
                     let hi = positive.as_ref().map_or(env.len(), |p| p.end + lo);
                     Ok(Rec {
@@ -430,6 +444,12 @@ fn main() -> Result<()> {
         }
         if let Some(st) = a.steps {
             tcfg.steps_per_epoch = st;
+        }
+        if let Some(f) = a.cosine {
+            tcfg.lr_schedule = lsw_nn::LrSchedule::Cosine { final_fraction: f };
+        }
+        if let Some(n) = a.recal {
+            tcfg.bn_recalibration_batches = n;
         }
         let resumed = match &a.resume {
             Some(dir) => {

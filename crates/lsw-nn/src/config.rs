@@ -392,6 +392,44 @@ pub struct TrainConfig {
     pub max_val_windows: usize,
     /// Show a progress bar (hidden anyway when stderr is not a terminal).
     pub progress: bool,
+    /// Learning-rate schedule over the run (the paper: constant).
+    pub lr_schedule: LrSchedule,
+    /// Before every validation (and so before the best weights are kept), run this many
+    /// training batches forward in training mode, without an update, so that the batch
+    /// norm running statistics describe the current weights rather than an average over
+    /// the last, already changed, steps. 0 (the paper, the default) skips it.
+    pub bn_recalibration_batches: usize,
+}
+
+/// How the learning rate changes with the optimiser step `t` (1-based).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum LrSchedule {
+    /// `learning_rate` at every step (the paper).
+    #[default]
+    Constant,
+    /// Cosine decay over `T = max_epochs * steps_per_epoch` steps from `learning_rate`
+    /// to `final_fraction * learning_rate`:
+    /// `lr(t) = lr_min + (lr - lr_min) (1 + cos(pi min(t - 1, T) / T)) / 2`.
+    Cosine {
+        /// The last step's learning rate as a fraction of `learning_rate`, in `[0, 1]`.
+        final_fraction: f64,
+    },
+}
+
+impl LrSchedule {
+    /// The learning rate of step `t` (1-based) for a base rate `lr` over `total` steps.
+    pub fn rate(&self, lr: f64, t: usize, total: usize) -> f64 {
+        match *self {
+            Self::Constant => lr,
+            Self::Cosine { final_fraction } => {
+                let total = total.max(1) as f64;
+                let done = (t.saturating_sub(1) as f64).min(total);
+                let lr_min = lr * final_fraction;
+                lr_min + (lr - lr_min) * 0.5 * (1.0 + (std::f64::consts::PI * done / total).cos())
+            }
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -412,6 +450,8 @@ impl Default for TrainConfig {
             val_hop: PAPER_WINDOW,
             max_val_windows: 4096,
             progress: true,
+            lr_schedule: LrSchedule::Constant,
+            bn_recalibration_batches: 0,
         }
     }
 }
@@ -459,6 +499,15 @@ impl TrainConfig {
                 self.weight_decay,
                 "must be finite and >= 0",
             ));
+        }
+        if let LrSchedule::Cosine { final_fraction } = self.lr_schedule {
+            if !(final_fraction.is_finite() && (0.0..=1.0).contains(&final_fraction)) {
+                return Err(NnError::invalid(
+                    "lr_schedule.final_fraction",
+                    final_fraction,
+                    "must be in [0, 1]",
+                ));
+            }
         }
         if !(self.min_delta.is_finite() && self.min_delta >= 0.0) {
             return Err(NnError::invalid(

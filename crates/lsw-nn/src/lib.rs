@@ -35,10 +35,10 @@ pub mod train;
 
 pub use candle_core::Device;
 pub use checkpoint::{Checkpoint, EpochMetrics, TrainingMeta};
-pub use config::{CnnConfig, Feature, Normalisation, Preset, TrainConfig};
+pub use config::{CnnConfig, Feature, LrSchedule, Normalisation, Preset, TrainConfig};
 pub use error::{NnError, Result};
 pub use features::{FeatureSeries, PhaseDemod};
-pub use model::{Cnn, CnnModel};
+pub use model::{conv1d_kernel_grad, Cnn, CnnModel, ConvTape};
 pub use stream::StreamScorer;
 pub use svm::{Svm, SvmConfig, SvmFeatureConfig};
 pub use train::{split_validation, Class, LabeledSequence, TrainReport, Trainer};

@@ -13,6 +13,7 @@
 
 use std::collections::HashMap;
 
+use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var, D};
 use candle_nn::{
     BatchNorm, BatchNormConfig, Conv1d, Conv1dConfig, Linear, Module, ModuleT, VarBuilder, VarMap,
@@ -26,6 +27,47 @@ use crate::features::FeatureSeries;
 
 /// Number of output logits (no obstacle, obstacle).
 pub const N_CLASSES: usize = 2;
+
+/// What [`Cnn::forward_probed`] keeps of a training forward pass so that
+/// [`Cnn::correct_conv_grads`] can recompute the convolution kernel gradients.
+///
+/// candle 0.11.1's CPU `conv1d` ignores the contiguous copy it makes of a
+/// non-contiguous kernel (`cpu_backend::conv1d`, the `else` branch multiplies with the
+/// original strided buffer), and its backward pass for `Conv1D` computes the kernel
+/// gradient as a `conv1d` whose kernel is `grad.transpose(0, 1)`, which is never
+/// contiguous: every `conv1d` kernel gradient on the CPU is wrong (relative errors of
+/// order 1 on random data; the input gradient is right). The test
+/// `conv_kernel_gradients_match_the_closed_form` checks this workaround against the
+/// closed-form gradient.
+#[derive(Debug)]
+pub struct ConvTape {
+    /// Per layer: the convolution's input (detached).
+    inputs: Vec<Tensor>,
+    /// Per layer: a zero variable added to the convolution's output; its gradient is the
+    /// gradient of the loss with respect to that output.
+    probes: Vec<Var>,
+}
+
+/// The gradient of `sum(conv1d(x, w) * g)` with respect to `w` (shape `[O, C, kernel]`)
+/// for `x` `[N, C, L]` and `grad_y` `[N, O, L_out]`:
+/// `dw[o, c, j] = sum_{n, t} grad_y[n, o, t] * x_pad[n, c, t * stride + j]`, computed as
+/// one `conv1d` over contiguous operands (batch and channel axes swapped, dilation =
+/// stride).
+///
+/// # Errors
+/// candle's shape errors.
+pub fn conv1d_kernel_grad(
+    x: &Tensor,
+    grad_y: &Tensor,
+    kernel: usize,
+    padding: usize,
+    stride: usize,
+) -> Result<Tensor> {
+    let xt = x.transpose(0, 1)?.contiguous()?; // [C, N, L]
+    let gt = grad_y.transpose(0, 1)?.contiguous()?; // [O, N, L_out]
+    let g = xt.conv1d(&gt, padding, 1, stride, 1)?; // [C, O, >= kernel]
+    Ok(g.transpose(0, 1)?.narrow(2, 0, kernel)?.contiguous()?)
+}
 
 /// The network built from a [`VarBuilder`] (candle's usual pattern).
 #[derive(Debug, Clone)]
@@ -85,6 +127,46 @@ impl Cnn {
             h = bn.forward_t(&conv.forward(&h)?, train)?.relu()?;
         }
         Ok(self.head.forward(&h.flatten_from(1)?)?)
+    }
+
+    /// [`Cnn::forward_t`] for training: the same logits, plus what
+    /// [`Cnn::correct_conv_grads`] needs after `loss.backward()`.
+    ///
+    /// # Errors
+    /// candle's shape errors.
+    pub fn forward_probed(&self, x: &Tensor, train: bool) -> Result<(Tensor, ConvTape)> {
+        let mut tape = ConvTape {
+            inputs: Vec::with_capacity(self.convs.len()),
+            probes: Vec::with_capacity(self.convs.len()),
+        };
+        let mut h = x.clone();
+        for (conv, bn) in self.convs.iter().zip(&self.bns) {
+            let y = conv.forward(&h)?;
+            let probe = Var::zeros(y.shape(), y.dtype(), y.device())?;
+            tape.inputs.push(h.detach());
+            let y = (y + probe.as_tensor())?;
+            tape.probes.push(probe);
+            h = bn.forward_t(&y, train)?.relu()?;
+        }
+        Ok((self.head.forward(&h.flatten_from(1)?)?, tape))
+    }
+
+    /// Replace the convolution kernel gradients in `grads` (from the backward pass of a
+    /// loss computed with [`Cnn::forward_probed`]) by the closed-form ones
+    /// ([`conv1d_kernel_grad`]); see [`ConvTape`] for why candle's are wrong.
+    ///
+    /// # Errors
+    /// candle's shape errors.
+    pub fn correct_conv_grads(&self, tape: &ConvTape, grads: &mut GradStore) -> Result<()> {
+        for ((conv, x), probe) in self.convs.iter().zip(&tape.inputs).zip(&tape.probes) {
+            let Some(gy) = grads.get(probe.as_tensor()) else {
+                continue;
+            };
+            let cfg = conv.config();
+            let gw = conv1d_kernel_grad(x, gy, conv.weight().dim(2)?, cfg.padding, cfg.stride)?;
+            grads.insert(conv.weight(), gw);
+        }
+        Ok(())
     }
 
     /// The output of every block (after ReLU) and the logits, for inspection.

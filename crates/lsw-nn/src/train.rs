@@ -263,7 +263,13 @@ impl Trainer {
             self.model.device(),
         )?;
         let y = Tensor::from_slice(labels, n, self.model.device())?;
-        let logits = self.model.cnn().forward_t(&x, true)?;
+        let total = self.cfg.max_epochs * self.cfg.steps_per_epoch;
+        let lr =
+            self.cfg
+                .lr_schedule
+                .rate(self.cfg.learning_rate, self.adam.step_count() + 1, total);
+        self.adam.set_learning_rate(lr);
+        let (logits, tape) = self.model.cnn().forward_probed(&x, true)?;
         let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
         let lv = f64::from(loss.to_scalar::<f32>()?);
         if !lv.is_finite() {
@@ -272,10 +278,63 @@ impl Trainer {
                 loss: lv,
             });
         }
-        let grads = loss.backward()?;
+        let mut grads = loss.backward()?;
+        self.model.cnn().correct_conv_grads(&tape, &mut grads)?;
         self.adam.step(&grads)?;
         let acc = accuracy(&logits, labels)?;
         Ok((lv, acc))
+    }
+
+    /// Run `windows` (`[N, features, window]` flattened) forward in training mode
+    /// without an update: the batch norm running statistics move towards this batch's
+    /// statistics (momentum `bn_momentum`), nothing else changes. Repeated on a few
+    /// batches with fixed weights, the running statistics describe those weights.
+    ///
+    /// # Errors
+    /// A length that is not a multiple of one window, or candle errors.
+    pub fn recalibrate_on(&mut self, windows: &[f32]) -> Result<()> {
+        let mcfg = self.model.config();
+        let wl = self.model.window_len();
+        if windows.is_empty() || windows.len() % wl != 0 {
+            return Err(NnError::InvalidData {
+                reason: format!(
+                    "{} values are not a whole number of {wl}-value windows",
+                    windows.len()
+                ),
+            });
+        }
+        let n = windows.len() / wl;
+        let x = Tensor::from_slice(
+            windows,
+            (n, mcfg.in_channels(), mcfg.window),
+            self.model.device(),
+        )?;
+        self.model.cnn().forward_t(&x.detach(), true)?;
+        Ok(())
+    }
+
+    fn fill_batch(
+        &self,
+        pos: &WindowPool<'_>,
+        neg: &WindowPool<'_>,
+        rng: &mut ChaCha8Rng,
+        windows: &mut [f32],
+        labels: &mut [u32],
+    ) -> Result<()> {
+        let mcfg = self.model.config();
+        let wl = self.model.window_len();
+        let np = self.cfg.positives_per_batch;
+        for (i, w) in windows.chunks_exact_mut(wl).enumerate() {
+            let (pool, class) = if i < np {
+                (pos, Class::Positive)
+            } else {
+                (neg, Class::Negative)
+            };
+            let (seq, start) = pool.draw(rng);
+            seq.series.write_window(mcfg, start + mcfg.window, w)?;
+            labels[i] = class.index();
+        }
+        Ok(())
     }
 
     /// Validation loss and accuracy (eval mode) over windows of `seqs`.
@@ -331,22 +390,17 @@ impl Trainer {
             let bar = progress_bar(self.cfg.progress, self.cfg.steps_per_epoch, epoch);
             let (mut sum_loss, mut sum_acc) = (0.0, 0.0);
             for step in 0..self.cfg.steps_per_epoch {
-                for (i, w) in windows.chunks_exact_mut(wl).enumerate() {
-                    let (pool, class) = if i < np {
-                        (&pos, Class::Positive)
-                    } else {
-                        (&neg, Class::Negative)
-                    };
-                    let (seq, start) = pool.draw(&mut rng);
-                    seq.series.write_window(&mcfg, start + mcfg.window, w)?;
-                    labels[i] = class.index();
-                }
+                self.fill_batch(&pos, &neg, &mut rng, &mut windows, &mut labels)?;
                 let (l, a) = self.step_on(&windows, &labels)?;
                 sum_loss += l;
                 sum_acc += a;
                 let k = (step + 1) as f64;
                 bar.set_message(format!("loss {:.4} acc {:.3}", sum_loss / k, sum_acc / k));
                 bar.inc(1);
+            }
+            for _ in 0..self.cfg.bn_recalibration_batches {
+                self.fill_batch(&pos, &neg, &mut rng, &mut windows, &mut labels)?;
+                self.recalibrate_on(&windows)?;
             }
             let steps = self.cfg.steps_per_epoch as f64;
             let (val_loss, val_accuracy) = if val_items.is_empty() {
