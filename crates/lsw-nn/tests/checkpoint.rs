@@ -1,5 +1,7 @@
 //! Checkpoint round trip and rejection of corrupted, truncated and mismatched files.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
 use std::path::PathBuf;
 
 use lsw_nn::checkpoint::{self, TrainingMeta, WEIGHTS_FILE};
@@ -60,14 +62,7 @@ fn round_trip_gives_identical_outputs() {
     let a = m.snapshot().unwrap();
     let b = ck.model.snapshot().unwrap();
     for (k, t) in &a {
-        let d = (t - &b[k])
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = common::max_abs_diff(t, &b[k]);
         assert_eq!(d, 0.0, "{k}");
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -1,6 +1,8 @@
 //! Training behaviour on tiny configs: batch norm statistics, overfitting, a learnable
 //! synthetic task, exact resume, and streaming equals batch scoring.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
 use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
@@ -137,27 +139,13 @@ fn running_statistics_move_in_training_and_are_used_in_eval() {
         .relu()
         .unwrap();
     let eval_out = m.cnn().forward_layers(&x, false).unwrap()[0].clone();
-    let d = (manual - &eval_out)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let d = common::max_abs_diff(&manual, &eval_out);
     assert!(
         d < 1e-4,
         "eval differs from the running-statistics formula by {d}"
     );
     // ... while training mode normalises with the batch: outputs differ.
-    let d2 = (train_out - eval_out)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let d2 = common::max_abs_diff(&train_out, &eval_out);
     assert!(d2 > 1e-2);
     // Training mode does not depend on the running statistics.
     vars["bn1.running_mean"]
@@ -277,14 +265,7 @@ fn training_is_repeatable_and_resume_is_exact() {
     assert_eq!(la.meta.steps, 30);
     let (sa, sb) = (la.model.snapshot().unwrap(), lb.model.snapshot().unwrap());
     for (k, t) in &sa {
-        let d = (t - &sb[k])
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let d = common::max_abs_diff(t, &sb[k]);
         assert_eq!(d, 0.0, "{k} differs after resume");
     }
     // Without the optimiser state a resume is refused.
