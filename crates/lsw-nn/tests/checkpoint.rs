@@ -8,13 +8,7 @@ use lsw_nn::checkpoint::{self, TrainingMeta, WEIGHTS_FILE};
 use lsw_nn::{CnnConfig, CnnModel, Device, NnError};
 
 fn tiny() -> CnnConfig {
-    CnnConfig {
-        window: 32,
-        context: 64,
-        layers: 3,
-        channels: 8,
-        ..CnnConfig::paper()
-    }
+    common::small_cfg(32, 64, 3, 8)
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -156,4 +150,74 @@ fn wrong_dtype_is_an_error() {
     std::fs::write(&meta_path, serde_json::to_string(&meta).unwrap()).unwrap();
     assert!(is_checkpoint_err(checkpoint::load(&dir, &Device::Cpu)).contains("dtype"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The fixture network: odd lengths (45 -> 23 -> 12 -> 6) so that padding and the floor in
+/// the output length matter; trained a few steps so that batch-norm scale, shift and
+/// running statistics are all away from their initial values.
+fn forward_fixture_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cnn_forward")
+}
+
+/// Writes `tests/fixtures/cnn_forward/{model.safetensors, config.json, training.json,
+/// input.json}`; `tests/fixtures/gen_cnn_forward_reference.py` then computes
+/// `expected.json` from them with numpy, following docs/checkpoint-format.md.
+/// Run: `cargo test -p lsw-nn --test checkpoint -- --ignored write_cnn_forward_fixture`.
+#[test]
+#[ignore = "writes the fixture; run by hand, then the python generator"]
+fn write_cnn_forward_fixture() {
+    use lsw_nn::{TrainConfig, Trainer};
+    let cfg = common::small_cfg(45, 45, 3, 5);
+    let train = TrainConfig {
+        learning_rate: 5e-2,
+        progress: false,
+        seed: 21,
+        ..TrainConfig::fast()
+    };
+    let mut t = Trainer::new(&cfg, &train, &Device::Cpu).unwrap();
+    let wl = t.model().window_len();
+    let batch: Vec<f32> = (0..8 * wl)
+        .map(|i| ((i * 53 % 97) as f32 / 40.0) - 1.1)
+        .collect();
+    let labels: Vec<u32> = (0..8).map(|i| i % 2).collect();
+    for _ in 0..5 {
+        t.step_on(&batch, &labels).unwrap();
+    }
+    let dir = forward_fixture_dir();
+    std::fs::create_dir_all(&dir).unwrap();
+    checkpoint::save(&dir, t.model(), &TrainingMeta::default(), None).unwrap();
+    let input: Vec<f32> = (0..4 * wl)
+        .map(|i| (((i * 29 + 7) % 89) as f32 / 30.0) - 1.4)
+        .collect();
+    std::fs::write(
+        dir.join("input.json"),
+        serde_json::to_string(&input).unwrap(),
+    )
+    .unwrap();
+}
+
+#[test]
+fn forward_matches_the_numpy_reference_of_the_documented_computation() {
+    let dir = forward_fixture_dir();
+    let m = checkpoint::load_model(&dir, &Device::Cpu).unwrap();
+    let input: Vec<f32> =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("input.json")).unwrap()).unwrap();
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
+    let logits: Vec<Vec<f32>> = m.logits(&input).unwrap().to_vec2().unwrap();
+    let want = expected["logits"].as_array().unwrap();
+    assert_eq!(logits.len(), want.len());
+    for (got, want) in logits.iter().zip(want) {
+        for (g, w) in got.iter().zip(want.as_array().unwrap()) {
+            let w = w.as_f64().unwrap();
+            assert!(
+                (f64::from(*g) - w).abs() <= 1e-5 * w.abs().max(1.0),
+                "logit {g} vs numpy {w}"
+            );
+        }
+    }
+    let p = m.score_windows(&input).unwrap();
+    for (p, want) in p.iter().zip(expected["p_obstacle"].as_array().unwrap()) {
+        assert!((f64::from(*p) - want.as_f64().unwrap()).abs() <= 1e-6);
+    }
 }

@@ -174,13 +174,7 @@ fn running_statistics_move_in_training_and_are_used_in_eval() {
 
 #[test]
 fn tiny_model_overfits_a_tiny_set() {
-    let cfg = CnnConfig {
-        window: 32,
-        context: 32,
-        layers: 2,
-        channels: 8,
-        ..CnnConfig::paper()
-    };
+    let cfg = common::small_cfg(32, 32, 2, 8);
     let train = TrainConfig {
         learning_rate: 1e-2,
         ..quick_train()

@@ -14,3 +14,19 @@ pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
         .to_scalar::<f32>()
         .unwrap()
 }
+
+/// The paper's network shape with a small window, context, depth and width.
+pub fn small_cfg(
+    window: usize,
+    context: usize,
+    layers: usize,
+    channels: usize,
+) -> lsw_nn::CnnConfig {
+    lsw_nn::CnnConfig {
+        window,
+        context,
+        layers,
+        channels,
+        ..lsw_nn::CnnConfig::paper()
+    }
+}
