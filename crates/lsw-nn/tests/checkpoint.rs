@@ -152,48 +152,10 @@ fn wrong_dtype_is_an_error() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The fixture network: odd lengths (45 -> 23 -> 12 -> 6) so that padding and the floor in
-/// the output length matter; trained a few steps so that batch-norm scale, shift and
-/// running statistics are all away from their initial values.
+/// The fixture network written by `examples/write_cnn_forward_fixture.rs`, with
+/// `expected.json` from `tests/fixtures/gen_cnn_forward_reference.py`.
 fn forward_fixture_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cnn_forward")
-}
-
-/// Writes `tests/fixtures/cnn_forward/{model.safetensors, config.json, training.json,
-/// input.json}`; `tests/fixtures/gen_cnn_forward_reference.py` then computes
-/// `expected.json` from them with numpy, following docs/checkpoint-format.md.
-/// Run: `cargo test -p lsw-nn --test checkpoint -- --ignored write_cnn_forward_fixture`.
-#[test]
-#[ignore = "writes the fixture; run by hand, then the python generator"]
-fn write_cnn_forward_fixture() {
-    use lsw_nn::{TrainConfig, Trainer};
-    let cfg = common::small_cfg(45, 45, 3, 5);
-    let train = TrainConfig {
-        learning_rate: 5e-2,
-        progress: false,
-        seed: 21,
-        ..TrainConfig::fast()
-    };
-    let mut t = Trainer::new(&cfg, &train, &Device::Cpu).unwrap();
-    let wl = t.model().window_len();
-    let batch: Vec<f32> = (0..8 * wl)
-        .map(|i| ((i * 53 % 97) as f32 / 40.0) - 1.1)
-        .collect();
-    let labels: Vec<u32> = (0..8).map(|i| i % 2).collect();
-    for _ in 0..5 {
-        t.step_on(&batch, &labels).unwrap();
-    }
-    let dir = forward_fixture_dir();
-    std::fs::create_dir_all(&dir).unwrap();
-    checkpoint::save(&dir, t.model(), &TrainingMeta::default(), None).unwrap();
-    let input: Vec<f32> = (0..4 * wl)
-        .map(|i| (((i * 29 + 7) % 89) as f32 / 30.0) - 1.4)
-        .collect();
-    std::fs::write(
-        dir.join("input.json"),
-        serde_json::to_string(&input).unwrap(),
-    )
-    .unwrap();
 }
 
 #[test]
