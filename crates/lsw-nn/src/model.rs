@@ -390,6 +390,18 @@ impl CnnModel {
     /// # Errors
     /// A length that is not a multiple of the window size, non-finite values, candle errors.
     pub fn logits(&self, windows: &[f32]) -> Result<Tensor> {
+        let x = self.windows_tensor(windows)?;
+        check_finite("windows", windows)?;
+        self.cnn.forward_t(&x, false)
+    }
+
+    /// `windows` (`N * features * window` values, channel-major) as the network's input
+    /// tensor `[N, features, window]` on the model's device.
+    ///
+    /// # Errors
+    /// [`NnError::LengthMismatch`] for an empty input or a length that is not a multiple
+    /// of [`CnnModel::window_len`]; candle errors.
+    pub fn windows_tensor(&self, windows: &[f32]) -> Result<Tensor> {
         let wl = self.window_len();
         if windows.is_empty() || windows.len() % wl != 0 {
             return Err(NnError::LengthMismatch {
@@ -398,14 +410,12 @@ impl CnnModel {
                 got: windows.len(),
             });
         }
-        check_finite("windows", windows)?;
         let n = windows.len() / wl;
-        let x = Tensor::from_slice(
+        Ok(Tensor::from_slice(
             windows,
             (n, self.cfg.in_channels(), self.cfg.window),
             &self.device,
-        )?;
-        self.cnn.forward_t(&x, false)
+        )?)
     }
 
     /// `p(obstacle) = softmax(logits)[1]` of every window into `out` (one per window).

@@ -57,11 +57,6 @@ impl Adam {
         })
     }
 
-    /// The learning rate of the next steps.
-    pub fn learning_rate(&self) -> f64 {
-        self.lr
-    }
-
     /// Change the learning rate (a schedule calls this before each step).
     pub fn set_learning_rate(&mut self, lr: f64) {
         self.lr = lr;

@@ -253,15 +253,18 @@ impl Trainer {
     /// One optimiser step on a batch; returns (loss, accuracy).
     ///
     /// # Errors
-    /// Candle errors; [`NnError::Diverged`] on a non-finite loss.
+    /// [`NnError::LengthMismatch`] when `windows` is not one window per label; candle
+    /// errors; [`NnError::Diverged`] on a non-finite loss.
     pub fn step_on(&mut self, windows: &[f32], labels: &[u32]) -> Result<(f64, f64)> {
-        let mcfg = self.model.config();
+        let x = self.model.windows_tensor(windows)?;
         let n = labels.len();
-        let x = Tensor::from_slice(
-            windows,
-            (n, mcfg.in_channels(), mcfg.window),
-            self.model.device(),
-        )?;
+        if x.dim(0)? != n {
+            return Err(NnError::LengthMismatch {
+                name: "labels",
+                expected: x.dim(0)?,
+                got: n,
+            });
+        }
         let y = Tensor::from_slice(labels, n, self.model.device())?;
         let total = self.cfg.max_epochs * self.cfg.steps_per_epoch;
         let lr =
@@ -291,25 +294,11 @@ impl Trainer {
     /// batches with fixed weights, the running statistics describe those weights.
     ///
     /// # Errors
-    /// A length that is not a multiple of one window, or candle errors.
+    /// [`NnError::LengthMismatch`] for a length that is not a multiple of one window;
+    /// candle errors.
     pub fn recalibrate_on(&mut self, windows: &[f32]) -> Result<()> {
-        let mcfg = self.model.config();
-        let wl = self.model.window_len();
-        if windows.is_empty() || windows.len() % wl != 0 {
-            return Err(NnError::InvalidData {
-                reason: format!(
-                    "{} values are not a whole number of {wl}-value windows",
-                    windows.len()
-                ),
-            });
-        }
-        let n = windows.len() / wl;
-        let x = Tensor::from_slice(
-            windows,
-            (n, mcfg.in_channels(), mcfg.window),
-            self.model.device(),
-        )?;
-        self.model.cnn().forward_t(&x.detach(), true)?;
+        let x = self.model.windows_tensor(windows)?;
+        self.model.cnn().forward_t(&x, true)?;
         Ok(())
     }
 

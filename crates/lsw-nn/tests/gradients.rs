@@ -4,8 +4,10 @@
 //! batch-norm recalibration.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use candle_core::{Device, Tensor, Var};
-use lsw_nn::{conv1d_kernel_grad, CnnConfig, CnnModel, LrSchedule, TrainConfig, Trainer};
+use lsw_nn::{conv1d_kernel_grad, CnnModel, LrSchedule, TrainConfig, Trainer};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -84,19 +86,6 @@ fn conv_kernel_gradients_match_the_closed_form() {
     }
 }
 
-/// A small network on 2 kHz baseband input whose context is the window itself.
-fn tiny_cfg(window: usize, layers: usize, channels: usize) -> CnnConfig {
-    CnnConfig {
-        sample_rate_hz: 2000.0,
-        carrier_hz: 0.0,
-        window,
-        context: window,
-        layers,
-        channels,
-        ..CnnConfig::paper()
-    }
-}
-
 /// The loss of one fixed batch in training mode (batch statistics).
 fn batch_loss(model: &CnnModel, x: &Tensor, y: &Tensor) -> f64 {
     let logits = model.cnn().forward_t(x, true).unwrap();
@@ -107,7 +96,7 @@ fn batch_loss(model: &CnnModel, x: &Tensor, y: &Tensor) -> f64 {
 #[test]
 fn network_gradients_match_finite_differences() {
     let dev = Device::Cpu;
-    let cfg = tiny_cfg(64, 3, 6);
+    let cfg = common::small_cfg(64, 64, 3, 6);
     let model = CnnModel::new(&cfg, 5, &dev).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let n = 8;
@@ -208,7 +197,7 @@ fn cosine_schedule_follows_its_closed_form() {
 #[test]
 fn recalibration_sets_running_statistics_to_the_batch_statistics() {
     let dev = Device::Cpu;
-    let cfg = tiny_cfg(32, 1, 4);
+    let cfg = common::small_cfg(32, 32, 1, 4);
     let mut t = Trainer::new(&cfg, &TrainConfig::fast(), &dev).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let n = 16;
