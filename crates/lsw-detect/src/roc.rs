@@ -58,8 +58,8 @@ pub struct Roc {
     pub intermediate: Intermediate,
 }
 
-/// Checks a score/label pair of slices for the ROC functions.
-fn check_inputs(scores: &[f64], labels: &[bool]) -> Result<(u64, u64)> {
+/// Checks that `scores` and `labels` pair up, are not empty and the scores are finite.
+fn check_scores(scores: &[f64], labels: &[bool]) -> Result<()> {
     if labels.len() != scores.len() {
         return Err(DetectError::LengthMismatch {
             name: "labels",
@@ -70,7 +70,13 @@ fn check_inputs(scores: &[f64], labels: &[bool]) -> Result<(u64, u64)> {
     if scores.is_empty() {
         return Err(DetectError::Empty { what: "scores" });
     }
-    crate::error::check_finite_f64(scores)?;
+    crate::error::check_finite_f64(scores)
+}
+
+/// Checks a score/label pair of slices for the ROC functions ([`check_scores`], and both
+/// classes present); returns the (positive, negative) counts.
+fn check_inputs(scores: &[f64], labels: &[bool]) -> Result<(u64, u64)> {
+    check_scores(scores, labels)?;
     let positives = labels.iter().filter(|&&l| l).count() as u64;
     let negatives = labels.len() as u64 - positives;
     if positives == 0 {
@@ -260,17 +266,7 @@ impl Confusion {
     /// [`DetectError::NonFiniteScore`].
     pub fn at_threshold(scores: &[f64], labels: &[bool], threshold: f64) -> Result<Self> {
         check_threshold(threshold)?;
-        if labels.len() != scores.len() {
-            return Err(DetectError::LengthMismatch {
-                name: "labels",
-                expected: scores.len(),
-                got: labels.len(),
-            });
-        }
-        if scores.is_empty() {
-            return Err(DetectError::Empty { what: "scores" });
-        }
-        crate::error::check_finite_f64(scores)?;
+        check_scores(scores, labels)?;
         let mut c = Confusion::default();
         for (&s, &l) in scores.iter().zip(labels) {
             c.add(l, s >= threshold);
