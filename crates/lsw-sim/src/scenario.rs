@@ -202,6 +202,28 @@ impl Builder<'_> {
         });
         self.next_index += 1;
     }
+
+    /// A field-study trial: [`FIELD_DURATION_S`] on the carbon-fibre link with the
+    /// transmitter on the surface.
+    fn push_field(
+        &mut self,
+        id: String,
+        day: u32,
+        excitation: Excitation,
+        arm: ArmPlan,
+        obstacle: Option<ObstacleSpec>,
+    ) {
+        self.push(
+            id,
+            day,
+            FIELD_DURATION_S,
+            excitation,
+            CARBON_FIBRE,
+            Transmitter::OnSurface,
+            arm,
+            obstacle,
+        );
+    }
 }
 
 fn seg(t0: f64, t1: f64, d0: f64, d1: f64, profile: Profile) -> Segment {
@@ -504,13 +526,10 @@ pub fn scenario_trials(
                         } else {
                             ArmPlan::still(pose)
                         };
-                        b.push(
+                        b.push_field(
                             format!("{name}-d{day}-{obj}-{k:03}"),
                             day,
-                            FIELD_DURATION_S,
                             tone,
-                            CARBON_FIBRE,
-                            Transmitter::OnSurface,
                             arm,
                             Some(obstacle),
                         );
@@ -524,13 +543,10 @@ pub fn scenario_trials(
                     } else {
                         ArmPlan::still(pose)
                     };
-                    b.push(
+                    b.push_field(
                         format!("{name}-d{day}-negative-{k:03}"),
                         day,
-                        FIELD_DURATION_S,
                         tone,
-                        CARBON_FIBRE,
-                        Transmitter::OnSurface,
                         arm,
                         None,
                     );
@@ -551,13 +567,10 @@ pub fn scenario_trials(
                         position_m: BOX_POSITION_M + rng.random_range(-0.01..0.01),
                         track,
                     };
-                    b.push(
+                    b.push_field(
                         format!("{name}-d{day}-{CARDBOARD_BOX}-{k:03}"),
                         day,
-                        FIELD_DURATION_S,
                         tone,
-                        CARBON_FIBRE,
-                        Transmitter::OnSurface,
                         arm,
                         Some(obstacle),
                     );
@@ -570,13 +583,10 @@ pub fn scenario_trials(
                         let pose = random_pose(cfg, &mut rng);
                         ArmPlan::random(&cfg.arm, pose, FIELD_DURATION_S, &mut rng)
                     };
-                    b.push(
+                    b.push_field(
                         format!("{name}-d{day}-negative-{k:03}"),
                         day,
-                        FIELD_DURATION_S,
                         tone,
-                        CARBON_FIBRE,
-                        Transmitter::OnSurface,
                         arm,
                         None,
                     );
