@@ -21,9 +21,10 @@
 use num_complex::Complex32;
 use serde::{Deserialize, Serialize};
 
-use crate::analytic::{BlockAnalytic, PhaseUnwrapper, StreamingAnalytic, StreamingAnalyticConfig};
-use crate::bandpass::{Bandpass, BandpassConfig, DEFAULT_BANDWIDTH_HZ, DEFAULT_ORDER};
+use crate::analytic::PhaseUnwrapper;
+use crate::bandpass::{BandpassConfig, DEFAULT_BANDWIDTH_HZ, DEFAULT_ORDER};
 use crate::error::{check_finite, check_len, DspError, Result};
+use crate::frontend::{FrontEnd, FrontEndConfig};
 use crate::{PAPER_BLOCK_LEN, PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE};
 
 /// `|z|` through `f64` (no overflow for any finite `f32` parts, fast `sqrt`).
@@ -101,6 +102,21 @@ impl EnvelopeConfig {
         }
     }
 
+    /// The equivalent front end: the same band-pass and analytic signal, with no latency
+    /// alignment and no warm-up (output `n` describes input `n − latency`).
+    pub fn front_end_config(&self) -> FrontEndConfig {
+        FrontEndConfig {
+            sample_rate: self.sample_rate,
+            carrier_hz: self.carrier_hz,
+            bandpass: self.bandpass,
+            bandwidth_hz: self.bandwidth_hz,
+            order: self.order,
+            mode: self.mode,
+            align_latency: false,
+            warmup_s: 0.0,
+        }
+    }
+
     /// Checks every parameter.
     ///
     /// # Errors
@@ -137,12 +153,6 @@ impl EnvelopeConfig {
     }
 }
 
-#[derive(Debug)]
-enum Analytic {
-    Block(BlockAnalytic),
-    Stream(StreamingAnalytic),
-}
-
 /// Streaming envelope and phase extractor.
 ///
 /// ```
@@ -160,10 +170,9 @@ enum Analytic {
 #[derive(Debug)]
 pub struct EnvelopeExtractor {
     config: EnvelopeConfig,
-    bandpass: Option<Bandpass>,
-    analytic: Analytic,
+    /// Band-pass and analytic signal, unaligned and without warm-up.
+    front: FrontEnd,
     unwrapper: PhaseUnwrapper,
-    buf: Vec<f32>,
     z: Vec<Complex32>,
     ph: Vec<f64>,
     emitted: u64,
@@ -176,24 +185,12 @@ impl EnvelopeExtractor {
     /// Whatever [`EnvelopeConfig::validate`] reports.
     pub fn new(config: &EnvelopeConfig) -> Result<Self> {
         config.validate()?;
-        let bandpass = if config.bandpass {
-            Some(Bandpass::new(&config.bandpass_config())?)
-        } else {
-            None
-        };
-        let analytic = match config.mode {
-            AnalyticMode::Block { len } => Analytic::Block(BlockAnalytic::new(len)?),
-            AnalyticMode::Stream => {
-                Analytic::Stream(StreamingAnalytic::new(&StreamingAnalyticConfig::default())?)
-            }
-        };
+        let front = FrontEnd::new(&config.front_end_config())?;
         let unwrapper = PhaseUnwrapper::new(config.carrier_hz, config.sample_rate)?;
         Ok(Self {
             config: config.clone(),
-            bandpass,
-            analytic,
+            front,
             unwrapper,
-            buf: vec![0.0; CHUNK],
             z: vec![Complex32::default(); CHUNK],
             ph: vec![0.0; CHUNK],
             emitted: 0,
@@ -208,17 +205,12 @@ impl EnvelopeExtractor {
     /// Latency of the analytic stage in samples: output `n` describes input
     /// `n − latency_samples()` (the band-pass group delay comes on top).
     pub fn latency_samples(&self) -> usize {
-        match &self.analytic {
-            Analytic::Block(b) => b.latency_samples(),
-            Analytic::Stream(s) => s.latency_samples(),
-        }
+        self.front.latency_samples()
     }
 
     /// Group delay of the band-pass at the carrier in samples (0 without band-pass).
     pub fn group_delay_samples(&self) -> f64 {
-        self.bandpass
-            .as_ref()
-            .map_or(0.0, |b| b.carrier_group_delay_samples())
+        self.front.group_delay_samples()
     }
 
     /// Processes a block of any length; `envelope` and `phase` must have the input's
@@ -243,16 +235,9 @@ impl EnvelopeExtractor {
             .zip(phase.chunks_mut(CHUNK))
         {
             let n = x.len();
-            let buf = &mut self.buf[..n];
-            match &mut self.bandpass {
-                Some(bp) => bp.process(x, buf)?,
-                None => buf.copy_from_slice(x),
-            }
             let z = &mut self.z[..n];
-            match &mut self.analytic {
-                Analytic::Block(b) => b.process(buf, z)?,
-                Analytic::Stream(s) => s.process(buf, z)?,
-            }
+            // unaligned and without warm-up: one output per input sample
+            self.front.process(x, z)?;
             // Outputs before the latency describe no input sample: they are zero and
             // must not advance the phase reference.
             let skip = latency.saturating_sub(self.emitted).min(n as u64) as usize;
@@ -277,13 +262,7 @@ impl EnvelopeExtractor {
 
     /// Back to the freshly constructed state.
     pub fn reset(&mut self) {
-        if let Some(bp) = &mut self.bandpass {
-            bp.reset();
-        }
-        match &mut self.analytic {
-            Analytic::Block(b) => b.reset(),
-            Analytic::Stream(s) => s.reset(),
-        }
+        self.front.reset();
         self.unwrapper.reset();
         self.emitted = 0;
     }

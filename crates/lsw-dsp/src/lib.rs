@@ -25,6 +25,7 @@ pub mod analytic;
 pub mod bandpass;
 pub mod cusum;
 pub mod envelope;
+pub mod frontend;
 pub mod error;
 pub mod scalogram;
 pub mod spectra;

@@ -35,8 +35,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use lsw_dsp::analytic::{StreamingAnalytic, StreamingAnalyticConfig};
-use lsw_dsp::bandpass::{Bandpass, BandpassConfig};
+use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
 use lsw_dsp::Complex32;
 use lsw_nn::svm::{svm_features, Svm, SvmConfig, SvmFeatureConfig};
 use lsw_nn::{
@@ -55,8 +54,8 @@ const POS_START_S: f64 = 0.5;
 const POS_END_S: f64 = 0.2;
 
 struct Rec {
-    envelope: Vec<f32>,
-    phase: Vec<f32>,
+    /// The aligned analytic signal (lsw-dsp's front end).
+    z: Vec<Complex32>,
     day: u32,
     /// Positive label range in samples of the (cropped) signal.
     positive: Option<std::ops::Range<usize>>,
@@ -158,23 +157,18 @@ fn parse() -> Result<Args> {
     Ok(a)
 }
 
-fn analytic(samples: &[f32], fs: f64, carrier: f64) -> Result<(Vec<f32>, Vec<f32>)> {
-    let mut bp = Bandpass::new(&BandpassConfig {
-        sample_rate: fs,
-        center_hz: carrier,
-        ..BandpassConfig::default()
-    })?;
-    let filtered = bp.process_to_vec(samples)?;
-    let mut h = StreamingAnalytic::new(&StreamingAnalyticConfig::default())?;
-    let mut z = vec![Complex32::default(); filtered.len()];
-    h.process(&filtered, &mut z)?;
-    // Drop the FIR latency so that sample n of z belongs to input sample n.
-    let lat = h.latency_samples().min(z.len());
-    let z = &z[lat..];
-    Ok((
-        z.iter().map(|c| c.norm()).collect(),
-        z.iter().map(|c| c.arg()).collect(),
-    ))
+/// The front end every recording goes through: lsw-dsp's default (band-pass, streaming
+/// FIR Hilbert transformer, latency dropped) without its warm-up crop, which the
+/// negatives' `WARMUP_S` does here.
+fn front_end(fs: f64, carrier: f64) -> FrontEndConfig {
+    FrontEndConfig {
+        warmup_s: 0.0,
+        ..FrontEndConfig::for_signal(fs, carrier)
+    }
+}
+
+fn analytic(samples: &[f32], fs: f64, carrier: f64) -> Result<Vec<Complex32>> {
+    Ok(FrontEnd::analytic(&front_end(fs, carrier), samples)?)
 }
 
 /// Simulate a scenario and keep, per recording, the analytic signal (positives cropped to
@@ -202,23 +196,23 @@ fn simulate(scenario: Scenario, trials: usize, seed: u64) -> Result<Vec<Rec>> {
                     let rec = sim.simulate_recording(&specs[i])?;
                     let fs = f64::from(rec.meta.sample_rate);
                     let carrier = rec.meta.carrier_hz;
-                    let (env, ph) = analytic(&rec.samples, fs, carrier)?;
+                    let z = analytic(&rec.samples, fs, carrier)?;
+                    let env_len = z.len();
                     let (lo, positive) = match rec.meta.impact_time_s {
                         Some(t) => {
                             let a = ((t - POS_START_S) * fs).round() as usize;
-                            let b = (((t - POS_END_S) * fs).round() as usize).min(env.len());
+                            let b = (((t - POS_END_S) * fs).round() as usize).min(env_len);
                             let lo = a.saturating_sub((0.3 * fs) as usize + 960);
                             if a >= b {
                                 bail!("{}: impact at {t} s leaves no positive window", rec.meta.id);
                             }
                             (lo, Some((a - lo)..(b - lo)))
                         }
-                        None => (((WARMUP_S * fs).round() as usize).min(env.len()), None),
+                        None => (((WARMUP_S * fs).round() as usize).min(env_len), None),
                     };
-                    let hi = positive.as_ref().map_or(env.len(), |p| p.end + lo);
+                    let hi = positive.as_ref().map_or(env_len, |p| p.end + lo);
                     Ok(Rec {
-                        envelope: env[lo..hi].to_vec(),
-                        phase: ph[lo..hi].to_vec(),
+                        z: z[lo..hi].to_vec(),
                         day: rec.meta.day,
                         positive,
                         fs,
@@ -253,22 +247,14 @@ fn svm_rows(recs: &[Rec], day: u32, fcfg: &SvmFeatureConfig) -> Result<(Vec<Vec<
         match &r.positive {
             Some(p) => {
                 let s = p.end.saturating_sub(w).max(p.start);
-                if s + w <= r.envelope.len() {
-                    x.push(svm_features(
-                        fcfg,
-                        &r.envelope[s..s + w],
-                        &r.phase[s..s + w],
-                    )?);
+                if s + w <= r.z.len() {
+                    x.push(svm_features(fcfg, &r.z[s..s + w])?);
                     y.push(true);
                 }
             }
             None => {
-                for s in (0..r.envelope.len().saturating_sub(w - 1)).step_by(w) {
-                    x.push(svm_features(
-                        fcfg,
-                        &r.envelope[s..s + w],
-                        &r.phase[s..s + w],
-                    )?);
+                for s in (0..r.z.len().saturating_sub(w - 1)).step_by(w) {
+                    x.push(svm_features(fcfg, &r.z[s..s + w])?);
                     y.push(false);
                 }
             }
@@ -340,7 +326,7 @@ fn svm_eval(recs: &[Rec], train_day: u32, test_day: u32) -> Result<(Rates, serde
 fn sequences(recs: &[Rec], day: u32, cfg: &CnnConfig) -> Result<Vec<LabeledSequence>> {
     let mut v = Vec::new();
     for r in recs.iter().filter(|r| r.day == day) {
-        let s = Arc::new(FeatureSeries::from_analytic(cfg, &r.envelope, &r.phase)?);
+        let s = Arc::new(FeatureSeries::from_analytic(cfg, &r.z)?);
         v.push(match &r.positive {
             Some(p) => LabeledSequence {
                 series: s,
@@ -372,9 +358,11 @@ fn dump(recs: &[Rec], dir: &std::path::Path) -> Result<()> {
     let mut index = Vec::new();
     for (i, r) in recs.iter().enumerate() {
         let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
-        std::fs::write(dir.join(format!("{i}.env.f32")), bytes(&r.envelope))?;
-        std::fs::write(dir.join(format!("{i}.phase.f32")), bytes(&r.phase))?;
-        index.push(serde_json::json!({"i": i, "day": r.day, "len": r.envelope.len(),
+        let env: Vec<f32> = r.z.iter().map(|c| c.norm()).collect();
+        let phase: Vec<f32> = r.z.iter().map(|c| c.arg()).collect();
+        std::fs::write(dir.join(format!("{i}.env.f32")), bytes(&env))?;
+        std::fs::write(dir.join(format!("{i}.phase.f32")), bytes(&phase))?;
+        index.push(serde_json::json!({"i": i, "day": r.day, "len": r.z.len(),
             "positive": r.positive.as_ref().map(|p| [p.start, p.end]), "fs": r.fs, "carrier": r.carrier}));
     }
     std::fs::write(
@@ -415,6 +403,7 @@ fn main() -> Result<()> {
         let mut cfg = CnnConfig {
             sample_rate_hz: fs,
             carrier_hz: carrier,
+            front_end: Some(front_end(fs, carrier)),
             ..a.preset.cnn()
         };
         if let Some(f) = &a.features {

@@ -6,6 +6,7 @@
 //! linear head, softmax cross-entropy, Adam at learning rate 1e-5, batches of 16 positive
 //! and 16 negative windows.
 
+use lsw_dsp::frontend::FrontEndConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{NnError, Result};
@@ -136,9 +137,16 @@ impl std::str::FromStr for Preset {
 pub struct CnnConfig {
     /// Sample rate of the analytic signal, Hz (96 000).
     pub sample_rate_hz: f64,
-    /// Excitation frequency removed from the phase, Hz (19 000). Use 0 when the phase
-    /// passed in is already baseband.
+    /// Excitation frequency removed from the phase, Hz (19 000). Use 0 when the
+    /// analytic signal passed in is already baseband.
     pub carrier_hz: f64,
+    /// The front end the network's input was made with (band-pass, analytic mode,
+    /// latency alignment, warm-up), recorded in every checkpoint so that inference uses
+    /// exactly the training front end. `None` (the default, and checkpoints written
+    /// before it existed) means unknown: the runtime refuses to stream such a model.
+    /// When set, its sample rate and carrier must equal `sample_rate_hz` and
+    /// `carrier_hz`.
+    pub front_end: Option<FrontEndConfig>,
     /// Input channels, in this order (envelope, phase deviation).
     pub features: Vec<Feature>,
     /// Window length in samples (960 = 0.01 s).
@@ -178,6 +186,7 @@ impl Default for CnnConfig {
         Self {
             sample_rate_hz: PAPER_SAMPLE_RATE_HZ,
             carrier_hz: PAPER_CARRIER_HZ,
+            front_end: None,
             features: vec![Feature::Envelope, Feature::PhaseDeviation],
             window: PAPER_WINDOW,
             context: PAPER_CONTEXT,
@@ -255,6 +264,24 @@ impl CnnConfig {
     /// [`NnError::InvalidConfig`] or [`NnError::LayerTooShort`].
     pub fn validate(&self) -> Result<()> {
         validate_rate_and_carrier(self.sample_rate_hz, self.carrier_hz)?;
+        if let Some(fe) = &self.front_end {
+            fe.validate()
+                .map_err(|e| NnError::invalid("front_end", f64::NAN, e.to_string()))?;
+            if fe.sample_rate != self.sample_rate_hz {
+                return Err(NnError::invalid(
+                    "front_end.sample_rate",
+                    fe.sample_rate,
+                    format!("must equal sample_rate_hz = {}", self.sample_rate_hz),
+                ));
+            }
+            if fe.carrier_hz != self.carrier_hz {
+                return Err(NnError::invalid(
+                    "front_end.carrier_hz",
+                    fe.carrier_hz,
+                    format!("must equal carrier_hz = {}", self.carrier_hz),
+                ));
+            }
+        }
         if self.features.is_empty() {
             return Err(NnError::invalid(
                 "features",

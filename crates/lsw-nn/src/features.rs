@@ -1,14 +1,18 @@
 //! Network input features from the analytic signal, and their normalisation.
 //!
-//! The analytic signal `z[n] = a[n] e^{j phi[n]}` (from lsw-dsp) is passed in as its
-//! envelope `a[n] >= 0` and its instantaneous phase `phi[n]` in radians (wrapped or
-//! unwrapped: only differences are used). Two raw channels are formed, in the order the
-//! config lists them (default: envelope, then phase deviation):
+//! The input is the analytic signal `z[n] = a[n] e^{j phi[n]}` itself, carrier included,
+//! as lsw-dsp's front end (`lsw_dsp::frontend::FrontEnd`) produces it: the only phase
+//! convention of the workspace. The raw channels are formed in the order the config lists
+//! them (default: envelope, then phase deviation):
 //!
-//! * `Feature::Envelope`: `a[n]`.
+//! * `Feature::Envelope`: `a[n] = |z[n]|`.
 //! * `Feature::PhaseDeviation`: the carrier-removed, unwrapped phase
-//!   `psi[n] = psi[n-1] + wrap(phi[n] - phi[n-1] - 2 pi f_c / f_s)` with `psi[0] = 0`
-//!   and `wrap` into `[-pi, pi)`. It is kept in f64 so long streams lose no precision.
+//!   `psi[n] = unwrap(arg z[n] - 2 pi f_c n / f_s)`, computed by lsw-dsp's
+//!   [`PhaseUnwrapper`] (the workspace's single unwrapper), in f64 so long streams lose
+//!   no precision. Only its differences matter: every normalisation removes the
+//!   context's mean or trend.
+//!
+//! [`PhaseUnwrapper`]: lsw_dsp::analytic::PhaseUnwrapper
 //!
 //! **Normalisation.** A window is the `W` samples ending at sample `e - 1` (exclusive end
 //! `e`). Its context is the trailing `C` samples `[e - C, e)` (C = 28 800 = 0.3 s): causal,
@@ -36,46 +40,41 @@
 //! Windows are laid out channel-major: `[c * W + i]` for channel `c`, sample `i`, and a
 //! batch of `N` windows is `N * channels * W` values, i.e. the `[N, channels, W]` tensor.
 
+use lsw_dsp::analytic::PhaseUnwrapper;
+use lsw_dsp::Complex32;
+
 use crate::config::{CnnConfig, Feature, Normalisation};
-use crate::error::{check_finite, check_len, NnError, Result};
+use crate::error::{check_len, NnError, Result};
 
-/// Removes the carrier from a stream of instantaneous phases and unwraps it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PhaseDemod {
-    step: f64,
-    prev: Option<f64>,
-    psi: f64,
+/// The carrier-removed phase unwrapper for `cfg` (reference `carrier_hz`).
+pub(crate) fn unwrapper(cfg: &CnnConfig) -> Result<PhaseUnwrapper> {
+    PhaseUnwrapper::new(cfg.carrier_hz, cfg.sample_rate_hz)
+        .map_err(|e| NnError::invalid("carrier_hz", cfg.carrier_hz, e.to_string()))
 }
 
-/// Wrap an angle into `[-pi, pi)`.
-pub fn wrap_angle(x: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    x - two_pi * ((x + std::f64::consts::PI) / two_pi).floor()
+/// `|z|` in f64.
+#[inline]
+pub(crate) fn magnitude(z: Complex32) -> f64 {
+    let (re, im) = (f64::from(z.re), f64::from(z.im));
+    (re * re + im * im).sqrt()
 }
 
-impl PhaseDemod {
-    /// A demodulator removing `carrier_hz` at `sample_rate_hz`.
-    pub fn new(carrier_hz: f64, sample_rate_hz: f64) -> Self {
-        Self {
-            step: std::f64::consts::TAU * carrier_hz / sample_rate_hz,
-            prev: None,
-            psi: 0.0,
+/// Checks that every part of `z` is finite.
+pub(crate) fn check_finite_z(name: &'static str, z: &[Complex32]) -> Result<()> {
+    match z
+        .iter()
+        .position(|c| !(c.re.is_finite() && c.im.is_finite()))
+    {
+        None => Ok(()),
+        Some(index) => {
+            let c = z[index];
+            let value = if c.re.is_finite() { c.im } else { c.re };
+            Err(NnError::NonFinite {
+                name,
+                index,
+                value: f64::from(value),
+            })
         }
-    }
-
-    /// Push one phase sample (radians), returning `psi[n]`.
-    pub fn push(&mut self, phi: f64) -> f64 {
-        if let Some(prev) = self.prev {
-            self.psi += wrap_angle(phi - prev - self.step);
-        }
-        self.prev = Some(phi);
-        self.psi
-    }
-
-    /// Forget the history (`psi` restarts at 0).
-    pub fn reset(&mut self) {
-        self.prev = None;
-        self.psi = 0.0;
     }
 }
 
@@ -265,31 +264,42 @@ pub struct FeatureSeries {
 }
 
 impl FeatureSeries {
-    /// Compute the raw channels of `cfg.features` from an envelope and phase.
+    /// Compute the raw channels of `cfg.features` from the analytic signal `z`
+    /// (carrier included, as the front end gives it).
     ///
     /// # Errors
-    /// Length mismatch, non-finite input, or an invalid config.
-    pub fn from_analytic(cfg: &CnnConfig, envelope: &[f32], phase: &[f32]) -> Result<Self> {
+    /// Non-finite input or an invalid config.
+    pub fn from_analytic(cfg: &CnnConfig, z: &[Complex32]) -> Result<Self> {
         cfg.validate()?;
-        check_len("phase", envelope.len(), phase.len())?;
-        check_finite("envelope", envelope)?;
-        check_finite("phase", phase)?;
-        let mut channels = Vec::with_capacity(cfg.features.len());
-        for f in &cfg.features {
-            let ch = match f {
-                Feature::Envelope | Feature::ContextEnvelope => {
-                    envelope.iter().map(|&a| f64::from(a)).collect()
-                }
-                Feature::PhaseDeviation | Feature::ContextPhase => {
-                    let mut d = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
-                    phase.iter().map(|&p| d.push(f64::from(p))).collect()
-                }
-            };
-            channels.push(ch);
+        check_finite_z("z", z)?;
+        let mut psi = Vec::new();
+        if cfg.features.iter().any(|f| !f.is_envelope()) {
+            psi = vec![0.0; z.len()];
+            unwrapper(cfg)?
+                .process(z, &mut psi)
+                .map_err(|e| NnError::InvalidData {
+                    reason: e.to_string(),
+                })?;
         }
+        let env: Vec<f64> = if cfg.features.iter().any(|f| f.is_envelope()) {
+            z.iter().map(|&c| magnitude(c)).collect()
+        } else {
+            Vec::new()
+        };
+        let channels = cfg
+            .features
+            .iter()
+            .map(|f| {
+                if f.is_envelope() {
+                    env.clone()
+                } else {
+                    psi.clone()
+                }
+            })
+            .collect();
         Ok(Self {
             channels,
-            len: envelope.len(),
+            len: z.len(),
         })
     }
 
@@ -353,6 +363,14 @@ impl FeatureSeries {
 mod tests {
     use super::*;
 
+    /// `a e^{j phi}` per sample.
+    fn polar(env: &[f32], ph: &[f32]) -> Vec<Complex32> {
+        env.iter()
+            .zip(ph)
+            .map(|(&a, &p)| Complex32::from_polar(a, p))
+            .collect()
+    }
+
     fn tiny() -> CnnConfig {
         CnnConfig {
             window: 8,
@@ -364,16 +382,33 @@ mod tests {
     }
 
     #[test]
-    fn demod_recovers_phase_offset() {
-        // phi[n] = w n + 0.3 sin(2 pi n / 50), wrapped; psi must be 0.3 sin(...) - 0.3 sin(0)
+    fn phase_deviation_is_the_carrier_removed_unwrapped_phase() {
+        // z = exp(j (w n + 0.3 sin(2 pi n / 50))): psi must be 0.3 sin(...) (its value at
+        // n = 0 is 0), through the unwrapper, to f32 atan2 precision.
         let fs = 96_000.0;
         let fc = 19_000.0;
-        let mut d = PhaseDemod::new(fc, fs);
+        let cfg = CnnConfig {
+            features: vec![Feature::PhaseDeviation, Feature::Envelope],
+            ..tiny()
+        };
+        let dev = |n: usize| 0.3 * (std::f64::consts::TAU * n as f64 / 50.0).sin();
+        let z: Vec<Complex32> = (0..2000)
+            .map(|n| {
+                let phi = std::f64::consts::TAU * fc / fs * n as f64 + dev(n);
+                Complex32::new(phi.cos() as f32, phi.sin() as f32)
+            })
+            .collect();
+        let s = FeatureSeries::from_analytic(&cfg, &z).unwrap();
+        let psi = s.channel(0).unwrap();
+        let env = s.channel(1).unwrap();
         for n in 0..2000 {
-            let dev = 0.3 * (std::f64::consts::TAU * n as f64 / 50.0).sin();
-            let phi = wrap_angle(std::f64::consts::TAU * fc / fs * n as f64 + dev);
-            let psi = d.push(phi);
-            assert!((psi - dev).abs() < 1e-9, "n {n}: {psi} vs {dev}");
+            assert!(
+                (psi[n] - dev(n)).abs() < 1e-5,
+                "n {n}: {} vs {}",
+                psi[n],
+                dev(n)
+            );
+            assert!((env[n] - 1.0).abs() < 1e-6);
         }
     }
 
@@ -387,8 +422,7 @@ mod tests {
                 carrier_hz: 0.0,
                 ..cfg.clone()
             },
-            &env,
-            &ph,
+            &polar(&env, &ph),
         )
         .unwrap();
         let mut out = vec![0.0; 2 * 8];
@@ -417,7 +451,7 @@ mod tests {
             ..tiny()
         };
         let env: Vec<f32> = (0..80).map(|i| ((i * i) % 17) as f32).collect();
-        let s = FeatureSeries::from_analytic(&cfg, &env, &vec![0.0; 80]).unwrap();
+        let s = FeatureSeries::from_analytic(&cfg, &polar(&env, &vec![0.0; 80])).unwrap();
         let mut out = vec![0.0; 8];
         s.write_window(&cfg, 70, &mut out).unwrap();
         // context [38, 70): 8 blocks of 4
@@ -463,7 +497,7 @@ mod tests {
             vec![Feature::ContextEnvelope, Feature::ContextPhase],
         ] {
             let cfg = carrier(2, feats);
-            let s = FeatureSeries::from_analytic(&cfg, &env, &ph).unwrap();
+            let s = FeatureSeries::from_analytic(&cfg, &polar(&env, &ph)).unwrap();
             let mut out = vec![0.0; 32];
             s.write_window(&cfg, 150, &mut out).unwrap();
             // f32 input rounding (~1e-7 of 2.0) over a 2e-3 divisor: < 1e-3 units.
@@ -471,7 +505,7 @@ mod tests {
         }
         // Degree 1 removes a line but not the curvature; degree 0 only the mean.
         let cfg1 = carrier(1, vec![Feature::Envelope, Feature::PhaseDeviation]);
-        let s = FeatureSeries::from_analytic(&cfg1, &env, &ph).unwrap();
+        let s = FeatureSeries::from_analytic(&cfg1, &polar(&env, &ph)).unwrap();
         let mut out = vec![0.0; 32];
         s.write_window(&cfg1, 150, &mut out).unwrap();
         assert!(out[..16].iter().any(|v| v.abs() > 1.0));
@@ -494,7 +528,7 @@ mod tests {
                 })
                 .collect();
             let cfg = carrier(0, vec![Feature::Envelope]);
-            let s = FeatureSeries::from_analytic(&cfg, &env, &vec![0.0; 256]).unwrap();
+            let s = FeatureSeries::from_analytic(&cfg, &polar(&env, &vec![0.0; 256])).unwrap();
             let mut out = vec![0.0; 16];
             // context [64, 128) holds whole periods: its mean is exactly `gain`.
             s.write_window(&cfg, 128, &mut out).unwrap();
@@ -524,7 +558,7 @@ mod tests {
             .map(|i| 1.0 + 0.01 * ((i * 7) % 13) as f32 + 0.001 * i as f32)
             .collect();
         let ph: Vec<f32> = (0..300).map(|i| ((i * 3) % 11) as f32 * 0.01).collect();
-        let s = FeatureSeries::from_analytic(&cfg, &env, &ph).unwrap();
+        let s = FeatureSeries::from_analytic(&cfg, &polar(&env, &ph)).unwrap();
         let mut out = vec![0.0; 64];
         s.write_window(&cfg, 200, &mut out).unwrap();
         // The context channel is the block mean of the residual of the window channel's
@@ -544,9 +578,14 @@ mod tests {
     #[test]
     fn bad_input_is_rejected() {
         let cfg = tiny();
-        assert!(FeatureSeries::from_analytic(&cfg, &[1.0, 2.0], &[0.0]).is_err());
+        let z = [Complex32::new(1.0, 0.0), Complex32::new(f32::NAN, 0.0)];
         assert!(matches!(
-            FeatureSeries::from_analytic(&cfg, &[1.0, f32::NAN], &[0.0, 0.0]),
+            FeatureSeries::from_analytic(&cfg, &z),
+            Err(NnError::NonFinite { index: 1, .. })
+        ));
+        let z = [Complex32::new(1.0, 0.0), Complex32::new(0.0, f32::INFINITY)];
+        assert!(matches!(
+            FeatureSeries::from_analytic(&cfg, &z),
             Err(NnError::NonFinite { index: 1, .. })
         ));
     }

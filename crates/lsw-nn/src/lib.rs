@@ -37,7 +37,7 @@ pub use candle_core::Device;
 pub use checkpoint::{Checkpoint, EpochMetrics, TrainingMeta};
 pub use config::{CnnConfig, Feature, LrSchedule, Normalisation, Preset, TrainConfig};
 pub use error::{NnError, Result};
-pub use features::{FeatureSeries, PhaseDemod};
+pub use features::FeatureSeries;
 pub use model::{conv1d_kernel_grad, Cnn, CnnModel, ConvTape};
 pub use stream::StreamScorer;
 pub use svm::{Svm, SvmConfig, SvmFeatureConfig};

@@ -1,4 +1,4 @@
-//! Streaming inference: envelope + phase samples in, one p(obstacle) per 960-sample
+//! Streaming inference: analytic-signal samples in, one p(obstacle) per 960-sample
 //! window out.
 //!
 //! The normalisation context is **causal, the trailing 0.3 s**: a window ending at sample
@@ -13,18 +13,25 @@
 //! end of each `process` call (or when the batch buffer is full). Nothing in this module
 //! allocates per block; candle's forward pass allocates its own tensors.
 
-use crate::error::{check_finite, check_len, NnError, Result};
-use crate::features::{normalise, PhaseDemod};
+use crate::error::{NnError, Result};
+use lsw_dsp::analytic::PhaseUnwrapper;
+use lsw_dsp::Complex32;
+
+use crate::features::{check_finite_z, magnitude, normalise, unwrapper};
 use crate::model::CnnModel;
 
 /// Windows staged before a forward pass.
 pub const DEFAULT_MAX_BATCH: usize = 32;
+/// Samples unwrapped at a time (scratch size).
+const PSI_CHUNK: usize = 1024;
 
 /// Streaming scorer owning a (cheaply cloned) model.
 #[derive(Debug)]
 pub struct StreamScorer {
     model: CnnModel,
-    demod: PhaseDemod,
+    unwrapper: PhaseUnwrapper,
+    /// Scratch for the unwrapped phase of one chunk.
+    psi: Vec<f64>,
     rings: Vec<Vec<f64>>,
     /// Next write position in the rings.
     pos: usize,
@@ -57,7 +64,8 @@ impl StreamScorer {
         }
         Ok(Self {
             model: model.clone(),
-            demod: PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz),
+            unwrapper: unwrapper(cfg)?,
+            psi: vec![0.0; PSI_CHUNK],
             rings: vec![vec![0.0; cfg.context]; cfg.in_channels()],
             pos: 0,
             seen: 0,
@@ -84,17 +92,15 @@ impl StreamScorer {
         &self.model
     }
 
-    /// Push a block of envelope and phase samples (equal lengths, any block size) and
-    /// write the p(obstacle) of every window finished in this block, in order, to the
-    /// start of `probs`. Returns how many were written.
+    /// Push a block of analytic-signal samples (any block size; carrier included, as
+    /// the front end gives them) and write the p(obstacle) of every window finished in
+    /// this block, in order, to the start of `probs`. Returns how many were written.
     ///
     /// # Errors
-    /// Unequal lengths, non-finite samples (nothing is consumed then), `probs` shorter than
-    /// the number of finished windows (see [`StreamScorer::max_outputs`]), candle errors.
-    pub fn process(&mut self, envelope: &[f32], phase: &[f32], probs: &mut [f32]) -> Result<usize> {
-        check_len("phase", envelope.len(), phase.len())?;
-        check_finite("envelope", envelope)?;
-        check_finite("phase", phase)?;
+    /// Non-finite samples (nothing is consumed then), `probs` shorter than the number of
+    /// finished windows (see [`StreamScorer::max_outputs`]), candle errors.
+    pub fn process(&mut self, z: &[Complex32], probs: &mut [f32]) -> Result<usize> {
+        check_finite_z("z", z)?;
         let (window, context) = (
             self.model.config().window as u64,
             self.model.config().context as u64,
@@ -107,7 +113,7 @@ impl StreamScorer {
                 (seen - context) / window + 1
             }
         };
-        let need = (finished(self.seen + envelope.len() as u64) - finished(self.seen)) as usize;
+        let need = (finished(self.seen + z.len() as u64) - finished(self.seen)) as usize;
         if probs.len() < need {
             return Err(NnError::LengthMismatch {
                 name: "probs",
@@ -116,18 +122,27 @@ impl StreamScorer {
             });
         }
         let mut written = 0;
-        let features = self.model.config().features.clone();
-        for (&a, &p) in envelope.iter().zip(phase) {
-            let psi = self.demod.push(f64::from(p));
-            for (ring, f) in self.rings.iter_mut().zip(&features) {
-                ring[self.pos] = if f.is_envelope() { f64::from(a) } else { psi };
-            }
-            self.pos = (self.pos + 1) % context as usize;
-            self.seen += 1;
-            if self.seen >= context && (self.seen - context) % window == 0 {
-                self.stage();
-                if self.staged == self.max_batch {
-                    written += self.flush(&mut probs[written..])?;
+        for chunk in z.chunks(PSI_CHUNK) {
+            let psi = &mut self.psi[..chunk.len()];
+            self.unwrapper
+                .process(chunk, psi)
+                .map_err(|e| NnError::InvalidData {
+                    reason: e.to_string(),
+                })?;
+            for (k, &c) in chunk.iter().enumerate() {
+                let a = magnitude(c);
+                let p = self.psi[k];
+                let cfg = self.model.config();
+                for (ring, f) in self.rings.iter_mut().zip(&cfg.features) {
+                    ring[self.pos] = if f.is_envelope() { a } else { p };
+                }
+                self.pos = (self.pos + 1) % context as usize;
+                self.seen += 1;
+                if self.seen >= context && (self.seen - context) % window == 0 {
+                    self.stage();
+                    if self.staged == self.max_batch {
+                        written += self.flush(&mut probs[written..])?;
+                    }
                 }
             }
         }
@@ -168,7 +183,7 @@ impl StreamScorer {
 
     /// Forget all history: the next window ends `C` samples after this call.
     pub fn reset(&mut self) {
-        self.demod.reset();
+        self.unwrapper.reset();
         for r in &mut self.rings {
             r.fill(0.0);
         }

@@ -15,7 +15,7 @@
 //! 6. (one per band) `log10` of the DFT power of `d` (`|X_k|^2 / K^2`) summed over the bins
 //!    in each band (default 1-5, 5-10, 10-20, 20-40, 40-60 Hz), over the white-noise
 //!    expectation `bins * sigma_d^2 / K`;
-//! 7. of the carrier-removed phase `psi` ([`crate::features::PhaseDemod`]), decimated and
+//! 7. of the carrier-removed phase `psi` (lsw-dsp's `PhaseUnwrapper`, as for the CNN), decimated and
 //!    detrended the same way: `log10(std / sigma_psi_d)` with the phase noise level
 //!    estimated like `sigma_d`.
 //!
@@ -39,8 +39,11 @@ use serde::{Deserialize, Serialize};
 use crate::config::{
     validate_rate_and_carrier, PAPER_CARRIER_HZ, PAPER_CONTEXT, PAPER_SAMPLE_RATE_HZ,
 };
-use crate::error::{check_finite, check_len, NnError, Result};
-use crate::features::PhaseDemod;
+use crate::error::{check_len, NnError, Result};
+use lsw_dsp::analytic::PhaseUnwrapper;
+use lsw_dsp::Complex32;
+
+use crate::features::{check_finite_z, magnitude};
 
 /// Largest training set the dense kernel matrix is built for.
 pub const MAX_TRAIN: usize = 6000;
@@ -173,15 +176,15 @@ fn range(x: &[f64]) -> f64 {
 ///
 /// # Errors
 /// Wrong lengths, non-finite input or an invalid config.
-pub fn svm_features(cfg: &SvmFeatureConfig, envelope: &[f32], phase: &[f32]) -> Result<Vec<f64>> {
+pub fn svm_features(cfg: &SvmFeatureConfig, z: &[Complex32]) -> Result<Vec<f64>> {
     cfg.validate()?;
-    check_len("envelope", cfg.window, envelope.len())?;
-    check_len("phase", cfg.window, phase.len())?;
-    check_finite("envelope", envelope)?;
-    check_finite("phase", phase)?;
-    let a: Vec<f64> = envelope.iter().map(|&v| f64::from(v)).collect();
-    let mut demod = PhaseDemod::new(cfg.carrier_hz, cfg.sample_rate_hz);
-    let psi: Vec<f64> = phase.iter().map(|&p| demod.push(f64::from(p))).collect();
+    check_len("z", cfg.window, z.len())?;
+    check_finite_z("z", z)?;
+    let a: Vec<f64> = z.iter().map(|&c| magnitude(c)).collect();
+    let mut psi = vec![0.0; z.len()];
+    PhaseUnwrapper::new(cfg.carrier_hz, cfg.sample_rate_hz)
+        .and_then(|mut u| u.process(z, &mut psi))
+        .map_err(|e| NnError::invalid("carrier_hz", cfg.carrier_hz, e.to_string()))?;
     let lg = |v: f64| (v.max(0.0) + 1e-12).log10();
     let block = cfg.block();
     let k = a.len() / block;

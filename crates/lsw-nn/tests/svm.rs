@@ -1,5 +1,7 @@
 //! SVM tests: scikit-learn reference, separable and non-linear sets, cross-validation.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
+mod common;
+
 use lsw_nn::svm::{svm_features, Svm, SvmConfig, SvmFeatureConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -162,17 +164,14 @@ fn window_features_follow_their_definitions() {
         let ph = (0..n)
             .map(|i| {
                 let t = i as f64 / fs;
-                lsw_nn::features::wrap_angle(
-                    std::f64::consts::TAU * cfg.carrier_hz * t
-                        + 2.0 * t
-                        + 0.01 * white[(i * 7) % n],
-                ) as f32
+                (std::f64::consts::TAU * cfg.carrier_hz * t + 2.0 * t + 0.01 * white[(i * 7) % n])
+                    .rem_euclid(std::f64::consts::TAU) as f32
             })
             .collect();
         (env, ph)
     };
     let (e, p) = make(1.0, 1e-3, 0.0);
-    let base = svm_features(&cfg, &e, &p).unwrap();
+    let base = svm_features(&cfg, &common::polar(&e, &p)).unwrap();
     assert_eq!(base.len(), cfg.n_features());
     // Noise only: the ripple-over-noise features sit near their white-noise values
     // (log10 1 = 0 for the band ratios) ...
@@ -181,7 +180,7 @@ fn window_features_follow_their_definitions() {
     }
     // ... and do not change with the coupling gain or the noise level.
     let (e2, p2) = make(3.0, 3e-3, 0.0);
-    let other = svm_features(&cfg, &e2, &p2).unwrap();
+    let other = svm_features(&cfg, &common::polar(&e2, &p2)).unwrap();
     for i in [0, 1, 3, 4, 5, 6, 7, 8, 9] {
         assert!(
             (base[i] - other[i]).abs() < 1e-4,
@@ -193,7 +192,7 @@ fn window_features_follow_their_definitions() {
     // A 15 Hz ripple well above the noise: the 10-20 Hz band stands out by its SNR:
     // ripple power (A/2)^2 * 2 (both halves of one bin pair counted once: one-sided (A/2)^2)
     let (e3, p3) = make(1.0, 1e-3, 1e-3);
-    let rip = svm_features(&cfg, &e3, &p3).unwrap();
+    let rip = svm_features(&cfg, &common::polar(&e3, &p3)).unwrap();
     let bands = &rip[5..10];
     let top = bands
         .iter()
@@ -208,5 +207,5 @@ fn window_features_follow_their_definitions() {
     let want = ((0.5e-3f64).powi(2) / (3.0 * sd2 / k)).log10(); // 3 bins in 10-20 Hz
     assert!((bands[2] - want).abs() < 0.15, "{} vs {want}", bands[2]);
     assert!(rip[0] > base[0] + 0.5);
-    assert!(svm_features(&cfg, &e[1..], &p[1..]).is_err());
+    assert!(svm_features(&cfg, &common::polar(&e[1..], &p[1..])).is_err());
 }

@@ -63,7 +63,7 @@ fn recording(cfg: &CnnConfig, n: usize, ripple: bool, seed: u64) -> Arc<FeatureS
     let phase: Vec<f32> = (0..n)
         .map(|_| 0.01 * rng.random_range(-1.0f32..1.0))
         .collect();
-    Arc::new(FeatureSeries::from_analytic(cfg, &env, &phase).unwrap())
+    Arc::new(FeatureSeries::from_analytic(cfg, &common::polar(&env, &phase)).unwrap())
 }
 
 fn dataset(cfg: &CnnConfig, per_class: usize, seed: u64) -> Vec<LabeledSequence> {
@@ -319,12 +319,12 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         .collect();
     let phase: Vec<f32> = (0..n)
         .map(|i| {
-            lsw_nn::features::wrap_angle(
-                std::f64::consts::TAU * 1900.0 / 9600.0 * i as f64 + 0.2 * (i as f64 * 0.01).sin(),
-            ) as f32
+            (std::f64::consts::TAU * 1900.0 / 9600.0 * i as f64 + 0.2 * (i as f64 * 0.01).sin())
+                .rem_euclid(std::f64::consts::TAU) as f32
         })
         .collect();
-    let series = FeatureSeries::from_analytic(&cfg, &env, &phase).unwrap();
+    let z = common::polar(&env, &phase);
+    let series = FeatureSeries::from_analytic(&cfg, &z).unwrap();
     let ends = series.window_ends(&cfg, cfg.window);
     let want = m.score_series(&series, &ends, 7).unwrap();
     for max_batch in [1, 3, 32] {
@@ -334,9 +334,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         while i < n {
             let len = rng.random_range(1..200).min(n - i);
             let mut out = vec![0.0; s.max_outputs(len)];
-            let k = s
-                .process(&env[i..i + len], &phase[i..i + len], &mut out)
-                .unwrap();
+            let k = s.process(&z[i..i + len], &mut out).unwrap();
             got.extend_from_slice(&out[..k]);
             i += len;
         }
@@ -347,7 +345,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         // reset: the same stream again gives the same answer
         s.reset();
         let mut out = vec![0.0; s.max_outputs(n)];
-        let k = s.process(&env, &phase, &mut out).unwrap();
+        let k = s.process(&z, &mut out).unwrap();
         assert_eq!(k, want.len());
         assert!(out[..k]
             .iter()
@@ -356,7 +354,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
     }
     let mut s = StreamScorer::new(&m).unwrap();
     let mut small = [0.0f32; 0];
-    assert!(s.process(&env[..200], &phase[..200], &mut small).is_err());
-    assert!(s.process(&env[..10], &phase[..9], &mut [0.0; 4]).is_err());
-    assert!(s.process(&[f32::NAN], &[0.0], &mut [0.0; 4]).is_err());
+    assert!(s.process(&z[..200], &mut small).is_err());
+    let nan = [lsw_dsp::Complex32::new(f32::NAN, 0.0)];
+    assert!(s.process(&nan, &mut [0.0; 4]).is_err());
 }

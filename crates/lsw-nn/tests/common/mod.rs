@@ -30,3 +30,11 @@ pub fn small_cfg(
         ..lsw_nn::CnnConfig::paper()
     }
 }
+
+/// The analytic signal `a e^{j phi}` of an envelope and an (instantaneous) phase.
+pub fn polar(env: &[f32], phase: &[f32]) -> Vec<lsw_dsp::Complex32> {
+    env.iter()
+        .zip(phase)
+        .map(|(&a, &p)| lsw_dsp::Complex32::from_polar(a, p))
+        .collect()
+}
