@@ -11,6 +11,7 @@
 //! | [`sim`] | `lsw-sim` | the physics-grounded rig simulator |
 //! | [`nn`] | `lsw-nn` | the paper's 1D CNN (candle): training, checkpoints, inference; the RBF-SVM baseline |
 //! | [`detect`] | `lsw-detect` | sliding-window and CUSUM detectors, ROC, evaluation protocol |
+//! | [`runtime`] | `lsw-runtime` | the streaming `Pipeline` (recorder → front end → CNN → detector → stop sink), model folders, the UDP heartbeat |
 //!
 //! The examples in `examples/` are the runnable entry points; `docs/architecture.md`
 //! explains how the pieces fit.
@@ -19,4 +20,5 @@ pub use lsw_detect as detect;
 pub use lsw_dsp as dsp;
 pub use lsw_hw as hw;
 pub use lsw_nn as nn;
+pub use lsw_runtime as runtime;
 pub use lsw_sim as sim;

@@ -25,8 +25,8 @@ pub mod analytic;
 pub mod bandpass;
 pub mod cusum;
 pub mod envelope;
-pub mod frontend;
 pub mod error;
+pub mod frontend;
 pub mod scalogram;
 pub mod spectra;
 

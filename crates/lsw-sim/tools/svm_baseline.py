@@ -5,7 +5,7 @@ tests). For each dataset folder given: band-pass 18-20 kHz, envelope (Hilbert), 
 negative recording, each window divided by its own mean (the paper normalises per 0.3 s
 window), 2.5 ms means as 120 features, RBF SVM trained on day 1 and tested on day 2.
 
-    cargo run --release --example simulate -- --scenario field-static-arm --seed 7 \
+    cargo run --release -p aurasense-cli -- simulate --scenario field-static-arm --seed 7 \
         --trials 6 --days 2 --negatives 16 --out /tmp/sim-fsa
     python3 crates/lsw-sim/tools/svm_baseline.py /tmp/sim-fsa
 """

@@ -1,0 +1,113 @@
+//! `aurasense bench`: the CNN forward pass on this machine. Prints (with `--json`)
+//! `{"ms_per_window":..,"gflops":..,"threads":..,"batch":..}`: the wall time per
+//! 0.01 s window, averaged over `--seconds` of repeated batches after a warm-up, and the
+//! arithmetic rate it implies (2 FLOP per multiply-add of every convolution and of the
+//! head).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use lsw_nn::{CnnConfig, CnnModel, Device, Preset};
+
+use crate::util;
+
+/// Options of `aurasense bench`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Time a freshly initialised network of this preset (`paper` or `fast`).
+    #[arg(long, conflicts_with = "model", value_parser = parse_preset)]
+    pub preset: Option<Preset>,
+    /// Time the network of this model folder.
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub model: Option<PathBuf>,
+    /// CPU threads.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Windows per forward pass.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Seconds of timed forward passes (after one second of warm-up).
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_preset(s: &str) -> Result<Preset, String> {
+    s.parse::<Preset>().map_err(|e| e.to_string())
+}
+
+/// Floating-point operations of one window's forward pass.
+pub fn flops_per_window(cfg: &CnnConfig) -> Result<f64> {
+    let lens = cfg.layer_lengths()?;
+    let mut flops = 0.0;
+    let mut c_in = cfg.in_channels();
+    for l_out in &lens {
+        flops += 2.0 * (*l_out * cfg.channels * c_in * cfg.kernel) as f64;
+        c_in = cfg.channels;
+    }
+    flops += 2.0 * (cfg.head_inputs()? * lsw_nn::model::N_CLASSES) as f64;
+    Ok(flops)
+}
+
+/// Runs `aurasense bench`.
+pub fn run(a: Args) -> Result<()> {
+    if !(1..=4096).contains(&a.batch) {
+        bail!("--batch {}: must lie in 1..=4096", a.batch);
+    }
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 600.0) {
+        bail!("--seconds {}: must lie in (0, 600]", a.seconds);
+    }
+    let threads = util::threads(Some(a.threads.max(1)))?;
+    lsw_nn::set_cpu_threads(threads);
+    let model = match (&a.preset, &a.model) {
+        (Some(p), None) => CnnModel::new(&p.cnn(), 1, &Device::Cpu)?,
+        (None, Some(dir)) => lsw_runtime::Model::load(dir)?.cnn().clone(),
+        _ => bail!("give --preset paper|fast or --model MODEL_DIR"),
+    };
+    let wl = model.window_len();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let windows: Vec<f32> = (0..wl * a.batch)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        })
+        .collect();
+    let mut out = vec![0.0f32; a.batch];
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < 1.0_f64.min(a.seconds) {
+        model.score_windows_into(&windows, &mut out)?;
+    }
+    let mut iters = 0u64;
+    let t1 = Instant::now();
+    while iters == 0 || t1.elapsed().as_secs_f64() < a.seconds {
+        model.score_windows_into(&windows, &mut out)?;
+        iters += 1;
+    }
+    let secs = t1.elapsed().as_secs_f64();
+    let per_window = secs / (iters as f64 * a.batch as f64);
+    let gflops = flops_per_window(model.config())? / per_window / 1e9;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "ms_per_window": per_window * 1e3,
+                "gflops": gflops,
+                "threads": threads,
+                "batch": a.batch,
+            })
+        );
+    } else {
+        println!(
+            "{:.3} ms per window ({gflops:.1} GFLOP/s), {threads} threads, batch {}, {} passes",
+            per_window * 1e3,
+            a.batch,
+            iters
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,66 @@
+//! `aurasense detect`: stop and clear events of a recording as JSON lines on stdout,
+//! `{"event":"stop"|"clear","time_s":T,"reason":"...","score":S}`, through the same
+//! streaming pipeline as `run`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use lsw_runtime::{JsonLines, Model, NullSink, Output, Pipeline, PipelineConfig, ThresholdSource};
+
+use crate::util;
+
+/// Options of `aurasense detect`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The recording (mono WAV at the model's sample rate).
+    #[arg(value_name = "REC.wav")]
+    pub recording: PathBuf,
+    /// The model folder.
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub model: PathBuf,
+    /// Decision threshold on the 0.3 s mean score (default: the model's).
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// CPU threads of the CNN (all cores by default).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Runs `aurasense detect`.
+pub fn run(a: Args) -> Result<()> {
+    lsw_nn::set_cpu_threads(util::threads(a.threads)?);
+    let mut model = Model::load(&a.model)?;
+    if let Some(t) = a.threshold {
+        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
+            bail!("--threshold {t}: must lie in [0, 1]");
+        }
+        model = model.with_threshold(t, ThresholdSource::Given)?;
+    }
+    let rec = lsw_hw::WavRecorder::open(&a.recording, None)
+        .with_context(|| format!("cannot open {}", a.recording.display()))?;
+    let cfg = PipelineConfig {
+        block_len: 32 * model.cnn().config().window,
+        ..PipelineConfig::default()
+    };
+    let mut p = Pipeline::new(rec, &model, &cfg, NullSink)
+        .with_context(|| format!("cannot run {}", a.recording.display()))?;
+    let mut out = JsonLines::new(std::io::stdout().lock());
+    let mut write_err = None;
+    let stats = p
+        .run(&mut |o| {
+            if let Output::Event(e) = o {
+                if let Err(err) = out.write(e) {
+                    write_err.get_or_insert(err);
+                }
+            }
+        })
+        .with_context(|| format!("cannot process {}", a.recording.display()))?;
+    if let Some(e) = write_err {
+        return Err(e.into());
+    }
+    eprintln!(
+        "detect: {} windows, {} decisions, {} stops, {} clears",
+        stats.windows, stats.decisions, stats.stops, stats.clears
+    );
+    Ok(())
+}

@@ -1,0 +1,357 @@
+//! `aurasense eval`: a model on datasets with the paper's protocol (Table I and II).
+//!
+//! Every recording of the evaluated days runs through the streaming pipeline (the same
+//! code as `detect` and `run`). Datapoints are the paper's: one per approach, the 30
+//! window scores of `[impact − 0.5 s, impact − 0.2 s]`, and the 0.3 s windows of the
+//! obstacle-free recordings (non-overlapping); a datapoint's score is the mean of its 30
+//! window scores, positive when `>= threshold`.
+//!
+//! The JSON (`--json`, one object on stdout) has: `tpr_static` (approaches of static
+//! objects: every scenario but `field-moving-arm`), `tpr_moving` (hand-held moving
+//! objects, `field-moving-arm`), `tnr` (all obstacle-free datapoints), `accuracy` (all
+//! datapoints), `window_accuracy` (the 0.01 s windows of the datapoints' recordings:
+//! those inside a positive datapoint labelled 1, every window of an obstacle-free
+//! recording labelled 0, a window positive when its score `>= 0.5`), `auc` (ROC AUC of
+//! the datapoints' mean scores), `window_auc` (of those window scores), `threshold`,
+//! `threshold_source` (`model`: chosen by `train` on its validation recordings;
+//! `knee`: the knee of this evaluation's ROC, the paper's way; `given`: `--threshold`),
+//! `per_object` (object → `{"tpr", "n"}`), `confusion` (`tp`, `fn`, `tn`, `fp` over
+//! datapoints), `n_positive`, `n_negative`. A rate without data is `null`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
+use lsw_runtime::{offline, Model, PipelineConfig};
+use serde_json::json;
+
+use crate::data::{self, Rec};
+use crate::util;
+
+/// Options of `aurasense eval`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A dataset folder; repeat for several.
+    #[arg(long = "data", required = true, value_name = "DIR")]
+    pub data: Vec<PathBuf>,
+    /// The model folder (from `aurasense train`).
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub model: PathBuf,
+    /// Days to evaluate (comma-separated).
+    #[arg(long, default_value = "2", value_parser = data::parse_days)]
+    pub days: data::Days,
+    /// Decision threshold on the 0.3 s mean score (default: the model's).
+    #[arg(long, conflicts_with = "knee")]
+    pub threshold: Option<f64>,
+    /// Choose the threshold at the knee of the evaluated data's ROC (the paper's way).
+    #[arg(long)]
+    pub knee: bool,
+    /// Print the results as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Write one row per evaluation window: recording,object,label,time_s,score.
+    #[arg(long, value_name = "W.csv")]
+    pub windows_out: Option<PathBuf>,
+    /// Write one row per datapoint:
+    /// recording,object,motion,label,start_s,end_s,mean_score,decision.
+    #[arg(long, value_name = "D.csv")]
+    pub decisions_out: Option<PathBuf>,
+    /// Write ROC plots (roc.png: datapoints, window_roc.png: windows) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Worker threads (all cores by default).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+/// A recording's scores with its metadata.
+struct Scored {
+    rec: Rec,
+    trial: TrialScores,
+}
+
+/// One 0.01 s window of the evaluation.
+struct WindowRow {
+    recording: usize,
+    label: bool,
+    time_s: f64,
+    score: f32,
+}
+
+fn rate(num: u64, den: u64) -> serde_json::Value {
+    if den == 0 {
+        serde_json::Value::Null
+    } else {
+        json!(num as f64 / den as f64)
+    }
+}
+
+/// Scores every recording through the pipeline, in parallel.
+fn score_all(model: &Model, recs: &[Rec], threads: usize, hidden: bool) -> Result<Vec<Scored>> {
+    let cfg = PipelineConfig {
+        block_len: 32 * model.cnn().config().window,
+        ..PipelineConfig::default()
+    };
+    let bar = util::progress(recs.len() as u64, "scoring", hidden);
+    let several = recs.iter().any(|r| r.dataset > 0);
+    let out = data::par_map(
+        recs,
+        threads,
+        |r| {
+            model
+                .check_signal(f64::from(r.meta.sample_rate), Some(r.meta.carrier_hz))
+                .with_context(|| format!("recording {}", r.meta.id))?;
+            let x = data::load(r)?;
+            let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
+            let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
+                .with_context(|| format!("recording {}", r.meta.id))?;
+            Ok(Scored {
+                rec: r.clone(),
+                trial: TrialScores {
+                    trial: r.trial(several, dur),
+                    start_s: run.start_s(),
+                    scores: run.scores(),
+                },
+            })
+        },
+        || bar.inc(1),
+    )?;
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// The evaluation windows (see the module docs).
+fn window_rows(scored: &[Scored], points: &[Datapoint], window_s: f64) -> Vec<WindowRow> {
+    let mut rows = Vec::new();
+    for p in points.iter().filter(|p| p.positive) {
+        let t = &scored[p.trial].trial;
+        for k in p.window.first_window..p.window.first_window + p.window.n_windows {
+            rows.push(WindowRow {
+                recording: p.trial,
+                label: true,
+                time_s: t.start_s + (k + 1) as f64 * window_s,
+                score: t.scores[k],
+            });
+        }
+    }
+    for (i, s) in scored.iter().enumerate() {
+        if s.trial.trial.impact_time_s.is_none() {
+            for (k, &score) in s.trial.scores.iter().enumerate() {
+                rows.push(WindowRow {
+                    recording: i,
+                    label: false,
+                    time_s: s.trial.start_s + (k + 1) as f64 * window_s,
+                    score,
+                });
+            }
+        }
+    }
+    rows
+}
+
+/// Writes `path` via a temporary file of the same extension (the plot backend picks
+/// the format from it), renamed into place.
+fn plot_atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
+    let r = draw(&tmp).and_then(|()| {
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+    });
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}
+
+/// Runs `aurasense eval`.
+pub fn run(a: Args) -> Result<()> {
+    if let Some(t) = a.threshold {
+        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
+            bail!("--threshold {t}: must lie in [0, 1]");
+        }
+    }
+    let threads = util::threads(a.threads)?;
+    lsw_nn::set_cpu_threads(threads);
+    let model = Model::load(&a.model)?;
+    let recs = data::recordings(&a.data, &a.days.0)?;
+    let scored = score_all(&model, &recs, threads, a.no_progress)?;
+    let fs = model.front_end().sample_rate;
+    let mut ecfg = EvalConfig {
+        detector: model.detector().detector.clone(),
+        sample_rate_hz: fs,
+        ..EvalConfig::default()
+    };
+    let trials: Vec<&TrialScores> = scored.iter().map(|s| &s.trial).collect();
+    let points = lsw_detect::datapoints(trials.iter().copied(), &ecfg)?;
+    let n_pos = points.iter().filter(|p| p.positive).count();
+    if n_pos == 0 || n_pos == points.len() {
+        bail!(
+            "the evaluated recordings give {n_pos} positive and {} negative datapoints: both are needed",
+            points.len() - n_pos
+        );
+    }
+    let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
+    let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
+    let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
+    let (threshold, source) = match (a.threshold, a.knee) {
+        (Some(t), _) => (t, "given"),
+        (None, true) => (roc.knee()?.threshold.clamp(0.0, 1.0), "knee"),
+        (None, false) => (ecfg.detector.threshold, "model"),
+    };
+    ecfg.detector.threshold = threshold;
+    let window_s = ecfg.detector.window_s;
+    let rows = window_rows(&scored, &points, window_s);
+    let (mut tp, mut fn_, mut tn, mut fp) = (0u64, 0u64, 0u64, 0u64);
+    let (mut sp, mut sn, mut mp, mut mn) = (0u64, 0u64, 0u64, 0u64);
+    let mut per_object: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    for p in &points {
+        let hit = p.score >= threshold;
+        let rec = &scored[p.trial].rec;
+        if p.positive {
+            if hit {
+                tp += 1;
+            } else {
+                fn_ += 1;
+            }
+            let (h, n) = if rec.moving_object() {
+                (&mut mp, &mut mn)
+            } else {
+                (&mut sp, &mut sn)
+            };
+            *n += 1;
+            *h += u64::from(hit);
+            let e = per_object
+                .entry(rec.meta.object.clone().unwrap_or_default())
+                .or_default();
+            e.0 += u64::from(hit);
+            e.1 += 1;
+        } else if hit {
+            fp += 1;
+        } else {
+            tn += 1;
+        }
+    }
+    let w_correct = rows.iter().filter(|r| (r.score >= 0.5) == r.label).count() as u64;
+    let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
+    let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
+    let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
+    let objects: serde_json::Map<String, serde_json::Value> = per_object
+        .iter()
+        .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
+        .collect();
+    let report = json!({
+        "tpr_static": rate(sp, sn),
+        "tpr_moving": rate(mp, mn),
+        "tnr": rate(tn, tn + fp),
+        "accuracy": rate(tp + tn, points.len() as u64),
+        "window_accuracy": rate(w_correct, rows.len() as u64),
+        "auc": roc.auc(),
+        "window_auc": window_roc.auc(),
+        "threshold": threshold,
+        "threshold_source": source,
+        "per_object": objects,
+        "confusion": {"tp": tp, "fn": fn_, "tn": tn, "fp": fp},
+        "n_positive": tp + fn_,
+        "n_negative": tn + fp,
+    });
+    let several = a.data.len() > 1;
+    if let Some(p) = &a.windows_out {
+        util::ensure_parent(p)?;
+        util::write_atomic(p, |w| {
+            writeln!(w, "recording,object,label,time_s,score")?;
+            for r in &rows {
+                let rec = &scored[r.recording].rec;
+                writeln!(
+                    w,
+                    "{},{},{},{:.6},{}",
+                    rec.name(several),
+                    rec.meta.object.as_deref().unwrap_or(""),
+                    u8::from(r.label),
+                    r.time_s,
+                    r.score
+                )?;
+            }
+            Ok(())
+        })?;
+    }
+    if let Some(p) = &a.decisions_out {
+        util::ensure_parent(p)?;
+        util::write_atomic(p, |w| {
+            writeln!(
+                w,
+                "recording,object,motion,label,start_s,end_s,mean_score,decision"
+            )?;
+            for d in &points {
+                let rec = &scored[d.trial].rec;
+                writeln!(
+                    w,
+                    "{},{},{},{},{:.6},{:.6},{},{}",
+                    rec.name(several),
+                    rec.meta.object.as_deref().unwrap_or(""),
+                    rec.motion(),
+                    u8::from(d.positive),
+                    d.window.start_s(fs),
+                    d.window.end_s(fs),
+                    d.score,
+                    u8::from(d.score >= threshold)
+                )?;
+            }
+            Ok(())
+        })?;
+    }
+    if let Some(dir) = &a.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let marks = [roc.knee()?];
+        plot_atomic(&dir.join("roc.png"), |p| {
+            lsw_detect::plot::plot_roc(&roc, &marks, p, lsw_detect::plot::PlotSize::default())
+                .context("ROC plot")
+        })?;
+        plot_atomic(&dir.join("window_roc.png"), |p| {
+            lsw_detect::plot::plot_roc(
+                &window_roc,
+                &[window_roc.knee()?],
+                p,
+                lsw_detect::plot::PlotSize::default(),
+            )
+            .context("window ROC plot")
+        })?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let pct = |v: &serde_json::Value| {
+            v.as_f64()
+                .map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x))
+        };
+        println!(
+            "threshold {threshold:.4} ({source}); {} positive / {} negative datapoints",
+            tp + fn_,
+            tn + fp
+        );
+        println!(
+            "TPR static {}  TPR moving {}  TNR {}  accuracy {}  AUC {:.4}",
+            pct(&report["tpr_static"]),
+            pct(&report["tpr_moving"]),
+            pct(&report["tnr"]),
+            pct(&report["accuracy"]),
+            roc.auc()
+        );
+        println!(
+            "windows: accuracy {}  AUC {:.4}",
+            pct(&report["window_accuracy"]),
+            window_roc.auc()
+        );
+        for (k, (h, n)) in &per_object {
+            println!("  {k:<16} TPR {}  ({h}/{n})", pct(&rate(*h, *n)));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,11 @@
+//! One module per subcommand: its `Args` (clap) and `run`.
+
+pub mod analyze;
+pub mod bench;
+pub mod calibrate;
+pub mod detect;
+pub mod eval;
+pub mod run;
+pub mod score;
+pub mod simulate;
+pub mod train;

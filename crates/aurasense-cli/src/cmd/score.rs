@@ -1,0 +1,54 @@
+//! `aurasense score`: p(obstacle) of every 0.01 s window of a recording, as CSV
+//! `time_s,probability` (`time_s` the end of the window on the recording's clock),
+//! through the same streaming pipeline as `detect` and `run`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use lsw_runtime::{offline, Model, PipelineConfig};
+
+use crate::util;
+
+/// Options of `aurasense score`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The recording (mono WAV at the model's sample rate).
+    #[arg(value_name = "REC.wav")]
+    pub recording: PathBuf,
+    /// The model folder.
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub model: PathBuf,
+    /// The CSV to write.
+    #[arg(long, value_name = "S.csv")]
+    pub out: PathBuf,
+    /// CPU threads of the CNN (all cores by default).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Runs `aurasense score`.
+pub fn run(a: Args) -> Result<()> {
+    lsw_nn::set_cpu_threads(util::threads(a.threads)?);
+    let model = Model::load(&a.model)?;
+    let cfg = PipelineConfig {
+        block_len: 32 * model.cnn().config().window,
+        ..PipelineConfig::default()
+    };
+    let run = offline::run_wav(&a.recording, &model, &cfg)
+        .with_context(|| format!("cannot score {}", a.recording.display()))?;
+    util::ensure_parent(&a.out)?;
+    util::write_atomic(&a.out, |w| {
+        writeln!(w, "time_s,probability")?;
+        for win in &run.windows {
+            writeln!(w, "{:.6},{}", win.end.seconds(), win.score)?;
+        }
+        Ok(())
+    })?;
+    eprintln!(
+        "score: {} windows of {} written to {}",
+        run.windows.len(),
+        a.recording.display(),
+        a.out.display()
+    );
+    Ok(())
+}

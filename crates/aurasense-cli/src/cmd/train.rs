@@ -1,0 +1,441 @@
+//! `aurasense train`: the CNN on one or more datasets, written as a model folder.
+//!
+//! Every recording of the training days goes through the model's front end
+//! (`lsw_dsp::frontend::FrontEnd`, recorded in the checkpoint). Labels are the paper's:
+//! a positive is `[impact − 0.5 s, impact − 0.2 s]` of an approach, negatives are every
+//! window of an obstacle-free recording. A seeded share of each class's recordings
+//! (`--val-fraction`, whole recordings) is held out for early stopping and for the
+//! detector threshold: the knee of the ROC of their 0.3 s datapoints, computed through
+//! the streaming pipeline, so the test day is never used to choose anything.
+//!
+//! The model folder holds the checkpoint (`model.safetensors`, `config.json` with the
+//! front end, `training.json`), `detector.json` (threshold and its origin) and
+//! `report.json` (this command's summary).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use lsw_detect::{EvalConfig, Intermediate, Roc, TrialScores};
+use lsw_dsp::envelope::AnalyticMode;
+use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
+use lsw_nn::{
+    split_validation, Class, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence,
+    LrSchedule, Normalisation, Preset, TrainConfig, Trainer,
+};
+use lsw_runtime::{offline, DetectorInfo, Model, PipelineConfig, ThresholdSource};
+
+use crate::data::{self, Rec};
+use crate::util;
+
+/// Seconds before impact where the positive window starts and ends (the paper's).
+const POS_START_S: f64 = 0.5;
+const POS_END_S: f64 = 0.2;
+/// Bounds on sizes from flags.
+const MAX_STEPS: usize = 1_000_000;
+const MAX_EPOCHS: usize = 10_000;
+const MAX_CHANNELS: usize = 1024;
+const MAX_LAYERS: usize = 12;
+const MAX_BATCH: usize = 4096;
+
+/// Options of `aurasense train`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A dataset folder (manifest.json + WAVs); repeat for several.
+    #[arg(long = "data", required = true, value_name = "DIR")]
+    pub data: Vec<PathBuf>,
+    /// The model folder to write (replaced whole if it is a model folder already).
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub out: PathBuf,
+    /// Network and optimiser preset: `fast` (32 channels, lr 1e-3) or `paper` (256
+    /// channels, lr 1e-5, the paper's).
+    #[arg(long, default_value = "fast", value_parser = parse_preset)]
+    pub preset: Preset,
+    /// Recording days to train on (comma-separated).
+    #[arg(long, default_value = "1", value_parser = data::parse_days)]
+    pub train_days: data::Days,
+    /// Seed of initialisation, sampling and the validation split.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Input channels, comma-separated, of: envelope, phase, context, context_phase.
+    /// The default is the configuration that does best on the held-out day.
+    #[arg(long, default_value = "envelope,phase,context,context_phase")]
+    pub features: String,
+    /// Normalisation over the 0.3 s context: `carrier` (carrier-relative, detrended;
+    /// the default, best on the held-out day) or `zscore` (the paper's).
+    #[arg(long, default_value = "carrier")]
+    pub norm: String,
+    /// The paper's inputs exactly: envelope and phase, z-scored over 0.3 s (overrides
+    /// --features and --norm).
+    #[arg(long)]
+    pub paper_inputs: bool,
+    /// Analytic signal of the front end: `stream` (FIR Hilbert, default) or `block`
+    /// (the paper's per-300-sample FFT).
+    #[arg(long, default_value = "stream")]
+    pub analytic: String,
+    /// Learning rate (preset's by default).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Optimiser steps per epoch (preset's by default).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Maximum epochs (preset's by default).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Epochs without validation improvement before stopping (preset's by default).
+    #[arg(long)]
+    pub patience: Option<usize>,
+    /// Cosine learning-rate decay to this fraction of --lr (constant by default).
+    #[arg(long, value_name = "FINAL_FRACTION")]
+    pub cosine: Option<f64>,
+    /// Batch-norm recalibration batches before each validation (0 by default).
+    #[arg(long, value_name = "BATCHES")]
+    pub recal: Option<usize>,
+    /// Carrier-relative unit: the relative change that maps to 1.0 (1e-3).
+    #[arg(long)]
+    pub unit: Option<f64>,
+    /// Carrier-relative detrend order, 0..=2 (2).
+    #[arg(long)]
+    pub order: Option<usize>,
+    /// Windows per class per batch (preset's by default: 16, the paper's).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Convolution channels (preset's by default; small values for quick tests).
+    #[arg(long)]
+    pub channels: Option<usize>,
+    /// Convolution layers (7, the paper's).
+    #[arg(long)]
+    pub layers: Option<usize>,
+    /// Share of each class's training-day recordings held out for validation and the
+    /// threshold.
+    #[arg(long, default_value_t = 0.2)]
+    pub val_fraction: f64,
+    /// Worker threads (all cores by default).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Hide progress bars.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn parse_preset(s: &str) -> Result<Preset, String> {
+    s.parse::<Preset>().map_err(|e| e.to_string())
+}
+
+/// Parses `--features`.
+pub fn parse_features(s: &str) -> Result<Vec<Feature>> {
+    s.split(',')
+        .map(|f| match f.trim() {
+            "envelope" => Ok(Feature::Envelope),
+            "phase" => Ok(Feature::PhaseDeviation),
+            "context" => Ok(Feature::ContextEnvelope),
+            "context_phase" => Ok(Feature::ContextPhase),
+            other => bail!(
+                "--features: unknown feature {other:?} (envelope, phase, context, context_phase)"
+            ),
+        })
+        .collect()
+}
+
+/// Parses `--norm`.
+pub fn parse_norm(s: &str) -> Result<Normalisation> {
+    match s {
+        "carrier" => Ok(Normalisation::CarrierRelative),
+        "zscore" => Ok(Normalisation::ZScore),
+        other => bail!("--norm: unknown normalisation {other:?} (carrier, zscore)"),
+    }
+}
+
+/// Parses `--analytic`.
+pub fn parse_analytic(s: &str) -> Result<AnalyticMode> {
+    match s {
+        "stream" => Ok(AnalyticMode::Stream),
+        "block" => Ok(AnalyticMode::Block { len: 300 }),
+        other => bail!("--analytic: unknown mode {other:?} (stream, block)"),
+    }
+}
+
+fn bounded(name: &str, v: Option<usize>, lo: usize, hi: usize) -> Result<Option<usize>> {
+    match v {
+        Some(x) if !(lo..=hi).contains(&x) => bail!("{name} {x}: must lie in {lo}..={hi}"),
+        other => Ok(other),
+    }
+}
+
+/// The CNN and training configs the flags describe, for signals of `fs` / `carrier`.
+fn configs(a: &Args, fs: f64, carrier: f64) -> Result<(CnnConfig, TrainConfig)> {
+    let mut fe = FrontEndConfig::for_signal(fs, carrier);
+    fe.mode = parse_analytic(&a.analytic)?;
+    let mut cfg = CnnConfig {
+        sample_rate_hz: fs,
+        carrier_hz: carrier,
+        front_end: Some(fe),
+        ..a.preset.cnn()
+    };
+    if a.paper_inputs {
+        cfg.features = vec![Feature::Envelope, Feature::PhaseDeviation];
+        cfg.normalisation = Normalisation::ZScore;
+    } else {
+        cfg.features = parse_features(&a.features)?;
+        cfg.normalisation = parse_norm(&a.norm)?;
+    }
+    if let Some(u) = a.unit {
+        cfg.relative_unit = u;
+    }
+    if let Some(o) = a.order {
+        cfg.detrend_order = o;
+    }
+    if let Some(c) = bounded("--channels", a.channels, 1, MAX_CHANNELS)? {
+        cfg.channels = c;
+    }
+    if let Some(l) = bounded("--layers", a.layers, 1, MAX_LAYERS)? {
+        cfg.layers = l;
+    }
+    // 0.01 s windows and a 0.3 s context at this rate (the paper's, in samples at 96 kHz)
+    cfg.window = (0.01 * fs).round() as usize;
+    cfg.context = 30 * cfg.window;
+    cfg.validate().context("invalid network configuration")?;
+    let mut t = TrainConfig {
+        seed: a.seed,
+        progress: !a.no_progress,
+        ..a.preset.train()
+    };
+    if let Some(lr) = a.lr {
+        if !(lr.is_finite() && lr > 0.0 && lr < 1.0) {
+            bail!("--lr {lr}: must lie in (0, 1)");
+        }
+        t.learning_rate = lr;
+    }
+    if let Some(s) = bounded("--steps", a.steps, 1, MAX_STEPS)? {
+        t.steps_per_epoch = s;
+    }
+    if let Some(e) = bounded("--epochs", a.epochs, 1, MAX_EPOCHS)? {
+        t.max_epochs = e;
+    }
+    if let Some(p) = bounded("--patience", a.patience, 1, MAX_EPOCHS)? {
+        t.patience = p;
+    }
+    if let Some(b) = bounded("--batch", a.batch, 1, MAX_BATCH)? {
+        t.positives_per_batch = b;
+        t.negatives_per_batch = b;
+    }
+    if let Some(f) = a.cosine {
+        t.lr_schedule = LrSchedule::Cosine { final_fraction: f };
+    }
+    if let Some(n) = bounded("--recal", a.recal, 0, MAX_STEPS)? {
+        t.bn_recalibration_batches = n;
+    }
+    t.validate().context("invalid training configuration")?;
+    Ok((cfg, t))
+}
+
+/// The common sample rate and carrier of the recordings.
+pub fn signal_of(recs: &[Rec]) -> Result<(f64, f64)> {
+    let first = recs.first().context("no recordings")?;
+    let (fs, fc) = (first.meta.sample_rate, first.meta.carrier_hz);
+    for r in recs {
+        if r.meta.sample_rate != fs || (r.meta.carrier_hz - fc).abs() > 1e-9 {
+            bail!(
+                "recordings differ in sample rate or carrier: {} is {} Hz / {} Hz, {} is {fs} Hz / {fc} Hz",
+                r.meta.id,
+                r.meta.sample_rate,
+                r.meta.carrier_hz,
+                first.meta.id
+            );
+        }
+    }
+    Ok((f64::from(fs), fc))
+}
+
+/// One recording as a labelled sequence of the front end's output (approaches cropped
+/// to the positive window and the context it needs).
+fn sequence(rec: &Rec, cfg: &CnnConfig, fe: &FrontEndConfig) -> Result<LabeledSequence> {
+    let x = data::load(rec)?;
+    let z = FrontEnd::analytic(fe, &x).with_context(|| format!("{}: front end", rec.meta.id))?;
+    let origin = FrontEnd::new(fe)?.origin_samples();
+    let fs = fe.sample_rate;
+    match rec.meta.impact_time_s {
+        Some(t) => {
+            // input sample s is front-end output s - origin
+            let to_z = |s: f64| (s * fs).round() as i64 - origin;
+            let (a, b) = (to_z(t - POS_START_S), to_z(t - POS_END_S));
+            if a < (cfg.context - cfg.window) as i64 || b > z.len() as i64 {
+                bail!(
+                    "{}: impact at {t} s leaves no full positive window with its 0.3 s context",
+                    rec.meta.id
+                );
+            }
+            let (a, b) = (a as usize, b as usize);
+            let lo = a - (cfg.context - cfg.window);
+            let series = Arc::new(FeatureSeries::from_analytic(cfg, &z[lo..b])?);
+            Ok(LabeledSequence {
+                series,
+                class: Class::Positive,
+                range: (a - lo)..(b - lo),
+            })
+        }
+        None => Ok(LabeledSequence::whole(
+            Arc::new(FeatureSeries::from_analytic(cfg, &z)?),
+            Class::Negative,
+        )),
+    }
+}
+
+/// The knee of the ROC of the validation recordings' 0.3 s datapoints, through the
+/// streaming pipeline; `None` when a class is missing.
+fn validation_threshold(
+    model: &Model,
+    val: &[Rec],
+    threads: usize,
+) -> Result<Option<(f64, serde_json::Value)>> {
+    if !(val.iter().any(|r| r.meta.is_positive()) && val.iter().any(|r| !r.meta.is_positive())) {
+        return Ok(None);
+    }
+    let cfg = PipelineConfig {
+        block_len: 32 * model.cnn().config().window,
+        ..PipelineConfig::default()
+    };
+    let trials = data::par_map(
+        val,
+        threads,
+        |r| {
+            let x = data::load(r)?;
+            let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
+            let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
+                .with_context(|| format!("{}: scoring", r.meta.id))?;
+            Ok(TrialScores {
+                trial: r.trial(true, dur),
+                start_s: run.start_s(),
+                scores: run.scores(),
+            })
+        },
+        || {},
+    )?;
+    let ecfg = EvalConfig {
+        detector: model.detector().detector.clone(),
+        sample_rate_hz: model.front_end().sample_rate,
+        ..EvalConfig::default()
+    };
+    let points = lsw_detect::datapoints(&trials, &ecfg)?;
+    let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
+    let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
+    let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
+    let knee = roc.knee()?;
+    let info = serde_json::json!({
+        "method": "knee of the validation recordings' 0.3 s datapoint ROC",
+        "threshold": knee.threshold,
+        "tpr": knee.tpr,
+        "tnr": knee.tnr,
+        "auc": roc.auc(),
+        "n_positive": labels.iter().filter(|&&l| l).count(),
+        "n_negative": labels.iter().filter(|&&l| !l).count(),
+    });
+    // A knee at +inf (nothing positive) would never stop: keep thresholds in [0, 1].
+    Ok(Some((knee.threshold.clamp(0.0, 1.0), info)))
+}
+
+/// Runs `aurasense train`.
+pub fn run(a: Args) -> Result<()> {
+    if !(a.val_fraction.is_finite() && (0.0..1.0).contains(&a.val_fraction)) {
+        bail!("--val-fraction {}: must lie in [0, 1)", a.val_fraction);
+    }
+    let threads = util::threads(a.threads)?;
+    lsw_nn::set_cpu_threads(threads);
+    let t0 = Instant::now();
+    let recs = data::recordings(&a.data, &a.train_days.0)?;
+    let (fs, carrier) = signal_of(&recs)?;
+    let (cfg, tcfg) = configs(&a, fs, carrier)?;
+    let fe = cfg.front_end.clone().context("no front end")?;
+    let bar = util::progress(recs.len() as u64, "front end", a.no_progress);
+    let seqs = data::par_map(&recs, threads, |r| sequence(r, &cfg, &fe), || bar.inc(1))?;
+    bar.finish_and_clear();
+    let n_pos = seqs.iter().filter(|s| s.class == Class::Positive).count();
+    if n_pos == 0 || n_pos == seqs.len() {
+        bail!(
+            "training needs approaches and obstacle-free recordings on day {:?}: found {n_pos} approaches of {} recordings",
+            a.train_days.0,
+            seqs.len()
+        );
+    }
+    let (train, val) = split_validation(&seqs, a.val_fraction, a.seed);
+    let val_recs: Vec<Rec> = recs
+        .iter()
+        .zip(&seqs)
+        .filter(|(_, s)| val.iter().any(|v| Arc::ptr_eq(&v.series, &s.series)))
+        .map(|(r, _)| r.clone())
+        .collect();
+    drop(seqs);
+    eprintln!(
+        "train: {} recordings ({} train, {} validation), {:?} preset, {} channels, features {:?}, {:?}",
+        recs.len(),
+        train.len(),
+        val.len(),
+        a.preset,
+        cfg.channels,
+        cfg.features,
+        cfg.normalisation
+    );
+    let mut trainer = Trainer::new(&cfg, &tcfg, &Device::Cpu)?;
+    let names: Vec<String> = a.data.iter().map(|d| data::shown(d)).collect();
+    trainer.describe(
+        names.join(", "),
+        format!(
+            "train days {:?}, {} train / {} validation recordings (whole recordings, seed {})",
+            a.train_days.0,
+            train.len(),
+            val.len(),
+            a.seed
+        ),
+    );
+    let t_fit = Instant::now();
+    let rep = trainer.fit(&train, &val, None)?;
+    let fit_s = t_fit.elapsed().as_secs_f64();
+    drop((train, val));
+    let meta = trainer.meta().clone();
+    let cnn = trainer.into_model();
+    let model = Model::new(cnn, DetectorInfo::default())?;
+    let (model, threshold_info) = match validation_threshold(&model, &val_recs, threads)? {
+        Some((t, info)) => (
+            model.with_threshold(t, ThresholdSource::ValidationKnee)?,
+            info,
+        ),
+        None => {
+            eprintln!(
+                "train: the validation set lacks a class; keeping the paper's threshold {}",
+                lsw_detect::PAPER_THRESHOLD
+            );
+            (
+                model,
+                serde_json::json!({"method": "paper", "threshold": lsw_detect::PAPER_THRESHOLD}),
+            )
+        }
+    };
+    let report = serde_json::json!({
+        "datasets": names,
+        "train_days": a.train_days.0,
+        "recordings": recs.len(),
+        "validation_recordings": val_recs.iter().map(|r| r.name(true)).collect::<Vec<_>>(),
+        "preset": format!("{:?}", a.preset).to_lowercase(),
+        "epochs": rep.epochs,
+        "best_epoch": rep.best_epoch,
+        "stopped_early": rep.stopped_early,
+        "train_seconds": fit_s,
+        "total_seconds": t0.elapsed().as_secs_f64(),
+        "threads": threads,
+        "threshold": threshold_info,
+    });
+    model
+        .save(&a.out, &meta, Some(&report))
+        .with_context(|| format!("cannot write the model folder {}", a.out.display()))?;
+    eprintln!(
+        "train: {} epochs (best {:?}) in {:.1} s; threshold {:.4} ({:?}); model written to {}",
+        rep.epochs.len(),
+        rep.best_epoch,
+        fit_s,
+        model.detector().detector.threshold,
+        model.detector().threshold_source,
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,198 @@
+//! Datasets as the CLI reads them: opening several folders, choosing recordings by day,
+//! loading their samples in parallel, and mapping a manifest entry onto lsw-detect's
+//! trial metadata.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use anyhow::{bail, Context, Result};
+use lsw_hw::{ArmMotion, Dataset, RecordingMeta};
+
+/// Scenario of the paper's static-object approaches with the arm moving.
+pub const STATIC_OBJECT_SCENARIO: &str = "field-moving-arm-static-object";
+/// Scenario of the paper's hand-held moving objects.
+pub const MOVING_OBJECT_SCENARIO: &str = "field-moving-arm";
+
+/// Upper bound on `--data` folders.
+pub const MAX_DATASETS: usize = 64;
+
+/// One recording of one of the datasets.
+#[derive(Debug, Clone)]
+pub struct Rec {
+    /// Index of its dataset in the `--data` list.
+    pub dataset: usize,
+    /// Its manifest entry.
+    pub meta: RecordingMeta,
+    /// Its WAV file.
+    pub wav: PathBuf,
+}
+
+impl Rec {
+    /// `dataset-index/id` when several datasets are given, else the id.
+    pub fn name(&self, several: bool) -> String {
+        if several {
+            format!("{}/{}", self.dataset, self.meta.id)
+        } else {
+            self.meta.id.clone()
+        }
+    }
+
+    /// Whether the approaching object moves (the paper's "moving objects"): the
+    /// hand-held objects of `field-moving-arm`. Every other approach is of a static
+    /// object.
+    pub fn moving_object(&self) -> bool {
+        self.meta.scenario == MOVING_OBJECT_SCENARIO
+    }
+
+    /// `static` or `moving` for an approach, empty for an obstacle-free recording.
+    pub fn motion(&self) -> &'static str {
+        match (self.meta.is_positive(), self.moving_object()) {
+            (false, _) => "",
+            (true, true) => "moving",
+            (true, false) => "static",
+        }
+    }
+
+    /// The recording as lsw-detect's trial metadata.
+    pub fn trial(&self, several: bool, duration_s: f64) -> lsw_detect::Trial {
+        lsw_detect::Trial {
+            id: self.name(several),
+            scenario: self.meta.scenario.clone(),
+            object: self.meta.object.clone(),
+            day: self.meta.day,
+            duration_s,
+            impact_time_s: self.meta.impact_time_s,
+            arm_motion: match self.meta.arm_motion {
+                ArmMotion::Still => lsw_detect::ArmMotion::Still,
+                ArmMotion::Trajectory | ArmMotion::Random => lsw_detect::ArmMotion::Moving,
+            },
+        }
+    }
+}
+
+/// Opens every dataset folder and returns the recordings of the given days, in
+/// dataset then manifest order.
+///
+/// # Errors
+/// No folder, too many, a folder that is not a dataset, or no recording on the days.
+pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
+    if dirs.is_empty() {
+        bail!("no --data folder given");
+    }
+    if dirs.len() > MAX_DATASETS {
+        bail!("{} --data folders: at most {MAX_DATASETS}", dirs.len());
+    }
+    let mut out = Vec::new();
+    for (i, d) in dirs.iter().enumerate() {
+        let ds =
+            Dataset::open(d).with_context(|| format!("cannot open dataset {}", d.display()))?;
+        for m in ds.recordings() {
+            if days.contains(&m.day) {
+                out.push(Rec {
+                    dataset: i,
+                    meta: m.clone(),
+                    wav: ds.wav_path(m),
+                });
+            }
+        }
+    }
+    if out.is_empty() {
+        bail!("no recording of day {days:?} in {}", list(dirs));
+    }
+    Ok(out)
+}
+
+fn list(dirs: &[PathBuf]) -> String {
+    dirs.iter()
+        .map(|d| d.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Reads a recording's samples, checking the WAV's rate against the manifest.
+///
+/// # Errors
+/// A missing or malformed WAV, or one of another rate than the manifest says.
+pub fn load(rec: &Rec) -> Result<Vec<f32>> {
+    lsw_hw::wav::read_mono(&rec.wav, Some(rec.meta.sample_rate))
+        .with_context(|| format!("cannot read {}", rec.wav.display()))
+}
+
+/// Runs `f` on every item with `threads` workers, results in input order; `tick` is
+/// called after each item (progress). The first error wins.
+///
+/// # Errors
+/// The first error of `f`.
+pub fn par_map<T: Sync, U: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> Result<U> + Sync,
+    tick: impl Fn() + Sync,
+) -> Result<Vec<U>> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, Result<U>)>> = Mutex::new(Vec::with_capacity(items.len()));
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= items.len() {
+                    break;
+                }
+                let r = f(&items[i]);
+                let failed = r.is_err();
+                if let Ok(mut v) = results.lock() {
+                    v.push((i, r));
+                }
+                tick();
+                if failed {
+                    // stop handing out work
+                    next.store(items.len(), Ordering::Relaxed);
+                    break;
+                }
+            });
+        }
+    });
+    let mut v = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a worker thread panicked"))?;
+    v.sort_by_key(|(i, _)| *i);
+    let mut out = Vec::with_capacity(v.len());
+    for (_, r) in v {
+        out.push(r?);
+    }
+    if out.len() != items.len() {
+        bail!("a worker stopped early");
+    }
+    Ok(out)
+}
+
+/// A list of recording days (`--days 1,2`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Days(pub Vec<u32>);
+
+/// Parses `--days`-like lists: `1`, `1,2`.
+///
+/// # Errors
+/// A value that is not an integer in `1..=30`.
+pub fn parse_days(s: &str) -> Result<Days, String> {
+    let mut v = Vec::new();
+    for p in s.split(',') {
+        let d: u32 = p
+            .trim()
+            .parse()
+            .map_err(|_| format!("{p:?} is not a day number"))?;
+        if !(1..=30).contains(&d) {
+            return Err(format!("day {d} outside 1..=30"));
+        }
+        if !v.contains(&d) {
+            v.push(d);
+        }
+    }
+    Ok(Days(v))
+}
+
+/// The path shown in messages.
+pub fn shown(p: &Path) -> String {
+    p.display().to_string()
+}

@@ -1,0 +1,124 @@
+//! The runtime's error type.
+
+use std::path::PathBuf;
+
+use lsw_hw::ErrorKind;
+
+/// Everything the runtime can fail with.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RuntimeError {
+    /// A front-end (signal-processing) error.
+    #[error("front end: {0}")]
+    Dsp(#[from] lsw_dsp::DspError),
+    /// A scorer (CNN) error.
+    #[error("scorer: {0}")]
+    Nn(#[from] lsw_nn::NnError),
+    /// A detector error.
+    #[error("detector: {0}")]
+    Detect(#[from] lsw_detect::DetectError),
+    /// The recorder failed.
+    #[error("recorder: {message}")]
+    Recorder {
+        /// What kind of failure (retryable or not).
+        kind: ErrorKind,
+        /// The recorder's message.
+        message: String,
+    },
+    /// The stop sink failed.
+    #[error("stop sink: {message}")]
+    Sink {
+        /// What kind of failure.
+        kind: ErrorKind,
+        /// The sink's message.
+        message: String,
+    },
+    /// The recorder delivers another sample rate than the model was trained for.
+    #[error("the recorder runs at {got} Hz but the model expects {expected} Hz")]
+    SampleRateMismatch {
+        /// The model's rate, Hz.
+        expected: f64,
+        /// The recorder's rate, Hz.
+        got: f64,
+    },
+    /// The recording's carrier differs from the model's.
+    #[error("the recording's carrier is {got} Hz but the model was trained at {expected} Hz")]
+    CarrierMismatch {
+        /// The model's carrier, Hz.
+        expected: f64,
+        /// The recording's carrier, Hz.
+        got: f64,
+    },
+    /// The recorder lost samples: the scores would be computed across a gap.
+    #[error("the recorder dropped {dropped} samples before sample {at_sample}")]
+    Dropped {
+        /// How many samples were lost.
+        dropped: u64,
+        /// The first sample after the gap, on the recorder's clock.
+        at_sample: u64,
+    },
+    /// The stream ended before a single sample was processed, or too early to give any
+    /// score: processing nothing is an error, not an empty success.
+    #[error("{0}")]
+    Empty(String),
+    /// A folder that is not a model, or a model that cannot be used.
+    #[error("model {path}: {reason}")]
+    Model {
+        /// The model folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A bad parameter.
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why it is rejected.
+        reason: String,
+    },
+}
+
+/// The runtime's result type.
+pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
+
+impl RuntimeError {
+    /// A bad parameter.
+    pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
+        RuntimeError::InvalidParameter {
+            name,
+            value,
+            reason: reason.into(),
+        }
+    }
+
+    /// A model-folder error.
+    pub fn model(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        RuntimeError::Model {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// Whether calling again can help ([`ErrorKind`] of the hardware layer): recorder
+    /// overruns and time-outs are retryable, everything else is fatal or bad input.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            RuntimeError::Recorder { kind, .. } | RuntimeError::Sink { kind, .. } => *kind,
+            RuntimeError::Dropped { .. } => ErrorKind::Overrun,
+            RuntimeError::Io { .. } => ErrorKind::Io,
+            _ => ErrorKind::InvalidInput,
+        }
+    }
+}

@@ -1,0 +1,250 @@
+//! What the pipeline reports: per-window scores, per-hop decisions and stop / clear
+//! events, all on one time base, the sample index on the recorder's clock.
+
+use std::borrow::Cow;
+use std::time::Duration;
+
+pub use lsw_detect::EventKind;
+use lsw_hw::{StopKind, StopReason};
+use serde::{Deserialize, Serialize};
+
+/// Why the pipeline asks the robot to stop.
+///
+/// Serialised as a short token: `"obstacle"`, `"starting"`, `"fault:<what>"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Reason {
+    /// The pipeline has not made its first decision yet (the first 0.3 s context and
+    /// the first 0.3 s of scores): no evidence of a clear surface, so not clear.
+    Starting,
+    /// The detector's mean score reached the threshold: an obstacle is near.
+    Obstacle,
+    /// The sensing chain failed (recorder error, dropped samples, bad samples).
+    Fault(Fault),
+}
+
+/// A failure of the sensing chain that stops the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Fault {
+    /// The recorder returned an error.
+    Recorder,
+    /// The recorder lost samples.
+    DroppedBlocks,
+    /// The samples could not be processed (NaN or infinite samples, a front-end or
+    /// scorer error).
+    Processing,
+    /// The stop sink failed (the robot may not have heard a stop).
+    Sink,
+}
+
+impl Reason {
+    /// The token: `"starting"`, `"obstacle"`, `"fault:recorder"`, `"fault:dropped-blocks"`,
+    /// `"fault:processing"`, `"fault:sink"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Reason::Starting => "starting",
+            Reason::Obstacle => "obstacle",
+            Reason::Fault(Fault::Recorder) => "fault:recorder",
+            Reason::Fault(Fault::DroppedBlocks) => "fault:dropped-blocks",
+            Reason::Fault(Fault::Processing) => "fault:processing",
+            Reason::Fault(Fault::Sink) => "fault:sink",
+        }
+    }
+
+    /// The reason as the hardware layer's [`StopReason`] (no allocation): the kind is
+    /// `Obstacle` or `Fault`, the message the token.
+    pub fn stop_reason(self) -> StopReason {
+        let kind = match self {
+            Reason::Obstacle => StopKind::Obstacle,
+            Reason::Starting | Reason::Fault(_) => StopKind::Fault,
+        };
+        StopReason {
+            kind,
+            message: Cow::Borrowed(self.as_str()),
+        }
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for Reason {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+impl<'de> Deserialize<'de> for Reason {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = Cow::<'de, str>::deserialize(d)?;
+        Ok(match s.as_ref() {
+            "starting" => Reason::Starting,
+            "obstacle" => Reason::Obstacle,
+            "fault:recorder" => Reason::Fault(Fault::Recorder),
+            "fault:dropped-blocks" => Reason::Fault(Fault::DroppedBlocks),
+            "fault:processing" => Reason::Fault(Fault::Processing),
+            "fault:sink" => Reason::Fault(Fault::Sink),
+            other => {
+                return Err(serde::de::Error::custom(format!(
+                    "unknown reason {other:?}"
+                )))
+            }
+        })
+    }
+}
+
+/// Whether the robot may move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum State {
+    /// Nothing near and the chain healthy: the robot may move.
+    Clear,
+    /// Stop, for the reason given.
+    Stop(Reason),
+}
+
+impl State {
+    /// Whether this is a stop.
+    pub fn is_stop(self) -> bool {
+        matches!(self, State::Stop(_))
+    }
+}
+
+/// A position on the recorder's sample clock (dropped samples counted), the one time
+/// base of every output.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+)]
+pub struct StreamTime {
+    /// The sample index.
+    pub sample: u64,
+    /// The clock's rate, Hz.
+    pub sample_rate: u32,
+}
+
+impl StreamTime {
+    /// Seconds since the start of the stream, `sample / sample_rate`.
+    pub fn seconds(self) -> f64 {
+        if self.sample_rate == 0 {
+            0.0
+        } else {
+            self.sample as f64 / f64::from(self.sample_rate)
+        }
+    }
+
+    /// The same as a [`Duration`] (truncated to whole nanoseconds).
+    pub fn duration(self) -> Duration {
+        lsw_hw::BlockInfo::clock_time(self.sample, self.sample_rate)
+    }
+}
+
+/// One 0.01 s window's score.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WindowScore {
+    /// The window's number, 0 for the first window of the stream.
+    pub index: u64,
+    /// The first sample of the window on the recorder's clock.
+    pub start_sample: u64,
+    /// One past the last sample of the window (its exclusive end).
+    pub end: StreamTime,
+    /// p(obstacle) in `[0, 1]`.
+    pub score: f32,
+}
+
+/// One 0.1 s decision of the detector over the last 0.3 s of window scores.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DecisionInfo {
+    /// The decision's number, 0 for the first.
+    pub index: u64,
+    /// The window whose score completed it.
+    pub window: u64,
+    /// The first sample averaged (start of the oldest window).
+    pub start_sample: u64,
+    /// One past the last sample averaged (the decision's time).
+    pub end: StreamTime,
+    /// The mean score of the averaged windows.
+    pub mean: f64,
+    /// Whether `mean >= threshold`.
+    pub positive: bool,
+}
+
+/// A change of the pipeline's [`State`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Stop or clear.
+    pub kind: EventKind,
+    /// Why (for a clear: the reason of the stop it ends).
+    pub reason: Reason,
+    /// When: the end of the decision (or of the block, for a fault) that caused it.
+    pub at: StreamTime,
+    /// The decision's mean score (NaN for a fault before any decision).
+    pub score: f64,
+    /// The 0.1 s decision that caused it, if it was a decision.
+    pub decision: Option<DecisionInfo>,
+}
+
+impl Event {
+    /// Seconds on the recorder's clock.
+    pub fn time_s(&self) -> f64 {
+        self.at.seconds()
+    }
+
+    /// Writes the event as one JSON line, exactly
+    /// `{"event":"stop"|"clear","time_s":T,"reason":"...","score":S}` (`score` is
+    /// `null` when not finite). Writes into a caller-owned buffer (cleared first), so a
+    /// caller that reuses it allocates nothing once it is large enough.
+    pub fn write_json_line(&self, out: &mut String) {
+        use std::fmt::Write;
+        out.clear();
+        let kind = match self.kind {
+            EventKind::Stop => "stop",
+            EventKind::Clear => "clear",
+        };
+        let _ = write!(
+            out,
+            "{{\"event\":\"{kind}\",\"time_s\":{},\"reason\":\"{}\",\"score\":",
+            json_f64(self.time_s()),
+            self.reason.as_str()
+        );
+        if self.score.is_finite() {
+            let _ = write!(out, "{}", json_f64(self.score));
+        } else {
+            out.push_str("null");
+        }
+        out.push_str("}\n");
+    }
+}
+
+/// A finite f64 formatted so that JSON parsers read it back exactly (Rust's shortest
+/// round-trip form, which never uses exponents JSON rejects).
+fn json_f64(x: f64) -> JsonF64 {
+    JsonF64(x)
+}
+
+struct JsonF64(f64);
+
+impl std::fmt::Display for JsonF64 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_finite() {
+            // `{:?}` always includes a decimal point or exponent, both valid JSON.
+            write!(f, "{:?}", self.0)
+        } else {
+            f.write_str("null")
+        }
+    }
+}
+
+/// One output of [`crate::Pipeline::step`], in stream order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Output<'a> {
+    /// A window was scored.
+    Window(&'a WindowScore),
+    /// The detector decided.
+    Decision(&'a DecisionInfo),
+    /// The state changed.
+    Event(&'a Event),
+}

@@ -1,0 +1,289 @@
+//! A model folder: the CNN checkpoint (with the front end it was trained with) and the
+//! detector that turns its scores into stops (with the threshold chosen at training).
+//!
+//! ```text
+//! MODEL_DIR/
+//!   model.safetensors   weights (lsw-nn checkpoint format, docs/checkpoint-format.md)
+//!   config.json         CnnConfig, including `front_end` (FrontEndConfig)
+//!   training.json       TrainingMeta (epochs, checksums)
+//!   detector.json       DetectorInfo: DetectorConfig (threshold, N, hop) and where the
+//!                       threshold came from
+//!   report.json         optional: the training report of whoever made the model
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use lsw_detect::DetectorConfig;
+use lsw_dsp::frontend::FrontEndConfig;
+use lsw_nn::{CnnModel, Device, TrainingMeta};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, RuntimeError};
+
+/// The detector file of a model folder.
+pub const DETECTOR_FILE: &str = "detector.json";
+/// The optional training report of a model folder.
+pub const REPORT_FILE: &str = "report.json";
+/// Version of `detector.json`.
+pub const DETECTOR_FORMAT_VERSION: u32 = 1;
+
+/// Where a model's threshold came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThresholdSource {
+    /// The knee (closest point to (0, 1)) of the ROC of the 0.3 s datapoints of the
+    /// training day's validation recordings: chosen without the test day.
+    ValidationKnee,
+    /// The paper's 0.717.
+    Paper,
+    /// Set by hand.
+    Given,
+}
+
+/// The contents of `detector.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorInfo {
+    /// [`DETECTOR_FORMAT_VERSION`].
+    pub format_version: u32,
+    /// The detector: N, hop, threshold, hold, re-arm.
+    pub detector: DetectorConfig,
+    /// Where `detector.threshold` came from.
+    pub threshold_source: ThresholdSource,
+}
+
+impl Default for DetectorInfo {
+    fn default() -> Self {
+        Self {
+            format_version: DETECTOR_FORMAT_VERSION,
+            detector: DetectorConfig::default(),
+            threshold_source: ThresholdSource::Paper,
+        }
+    }
+}
+
+/// A CNN with its front end and detector: everything [`crate::Pipeline`] needs.
+#[derive(Debug, Clone)]
+pub struct Model {
+    cnn: CnnModel,
+    front_end: FrontEndConfig,
+    detector: DetectorInfo,
+}
+
+fn io(path: &Path, source: std::io::Error) -> RuntimeError {
+    RuntimeError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+impl Model {
+    /// Joins a CNN and a detector.
+    ///
+    /// # Errors
+    /// [`RuntimeError::Model`] when the CNN's config records no front end, the detector
+    /// config is invalid, or its window is not the CNN's window.
+    pub fn new(cnn: CnnModel, detector: DetectorInfo) -> Result<Self> {
+        let front_end = cnn.config().front_end.clone().ok_or_else(|| {
+            RuntimeError::model(
+                "",
+                "the CNN config records no front end (config.json has no `front_end`): \
+                 retrain it with this version",
+            )
+        })?;
+        detector.detector.validate()?;
+        let cfg = cnn.config();
+        let window_s = cfg.window as f64 / cfg.sample_rate_hz;
+        if (window_s - detector.detector.window_s).abs() > 1e-9 {
+            return Err(RuntimeError::model(
+                "",
+                format!(
+                    "detector window {} s differs from the CNN window {} s",
+                    detector.detector.window_s, window_s
+                ),
+            ));
+        }
+        Ok(Self {
+            cnn,
+            front_end,
+            detector,
+        })
+    }
+
+    /// Loads a model folder (see the module docs) onto the CPU.
+    ///
+    /// # Errors
+    /// [`RuntimeError::Model`] for a path that is not a folder, a folder without
+    /// `config.json` / `detector.json` (not a model), a checkpoint that fails to load
+    /// (corrupt, truncated, mismatched), or one without a front end.
+    pub fn load(dir: &Path) -> Result<Self> {
+        if !dir.is_dir() {
+            return Err(RuntimeError::model(dir, "not a folder"));
+        }
+        if !dir.join(lsw_nn::checkpoint::CONFIG_FILE).is_file() {
+            return Err(RuntimeError::model(
+                dir,
+                format!(
+                    "not a model folder (no {})",
+                    lsw_nn::checkpoint::CONFIG_FILE
+                ),
+            ));
+        }
+        let det_path = dir.join(DETECTOR_FILE);
+        let text = std::fs::read_to_string(&det_path)
+            .map_err(|e| RuntimeError::model(dir, format!("cannot read {DETECTOR_FILE}: {e}")))?;
+        let detector: DetectorInfo = serde_json::from_str(&text)
+            .map_err(|e| RuntimeError::model(&det_path, format!("invalid JSON: {e}")))?;
+        if detector.format_version != DETECTOR_FORMAT_VERSION {
+            return Err(RuntimeError::model(
+                &det_path,
+                format!(
+                    "format version {} (this build reads {DETECTOR_FORMAT_VERSION})",
+                    detector.format_version
+                ),
+            ));
+        }
+        let cnn = lsw_nn::checkpoint::load_model(dir, &Device::Cpu)
+            .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
+        Model::new(cnn, detector).map_err(|e| match e {
+            RuntimeError::Model { reason, .. } => RuntimeError::model(dir, reason),
+            other => other,
+        })
+    }
+
+    /// Writes the model folder `dir` atomically: everything goes to a temporary sibling
+    /// folder first, which then replaces `dir`. An existing `dir` must be a model folder
+    /// or empty (it is replaced whole); anything else is refused.
+    ///
+    /// # Errors
+    /// [`RuntimeError::Model`] for an existing non-model folder, I/O and checkpoint
+    /// errors (the temporary folder is removed then, `dir` untouched).
+    pub fn save(
+        &self,
+        dir: &Path,
+        meta: &TrainingMeta,
+        report: Option<&serde_json::Value>,
+    ) -> Result<()> {
+        if dir.exists() {
+            let is_model = dir.join(lsw_nn::checkpoint::CONFIG_FILE).is_file();
+            let empty = std::fs::read_dir(dir)
+                .map_err(|e| io(dir, e))?
+                .next()
+                .is_none();
+            if !(dir.is_dir() && (is_model || empty)) {
+                return Err(RuntimeError::model(
+                    dir,
+                    "exists and is not a model folder: refusing to overwrite it",
+                ));
+            }
+        }
+        let tmp = sibling(dir, "tmp");
+        let res = (|| -> Result<()> {
+            if tmp.exists() {
+                std::fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
+            }
+            lsw_nn::checkpoint::save(&tmp, &self.cnn, meta, None)?;
+            let det = serde_json::to_string_pretty(&self.detector)
+                .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
+            std::fs::write(tmp.join(DETECTOR_FILE), det).map_err(|e| io(&tmp, e))?;
+            if let Some(r) = report {
+                let r = serde_json::to_string_pretty(r)
+                    .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
+                std::fs::write(tmp.join(REPORT_FILE), r).map_err(|e| io(&tmp, e))?;
+            }
+            replace_dir(&tmp, dir)
+        })();
+        if res.is_err() && tmp.exists() {
+            let _ = std::fs::remove_dir_all(&tmp);
+        }
+        res
+    }
+
+    /// The CNN.
+    pub fn cnn(&self) -> &CnnModel {
+        &self.cnn
+    }
+
+    /// The front end the CNN was trained with.
+    pub fn front_end(&self) -> &FrontEndConfig {
+        &self.front_end
+    }
+
+    /// The detector and its threshold's origin.
+    pub fn detector(&self) -> &DetectorInfo {
+        &self.detector
+    }
+
+    /// The same model with another detector threshold.
+    ///
+    /// # Errors
+    /// A threshold outside `[0, 1]`.
+    pub fn with_threshold(mut self, threshold: f64, source: ThresholdSource) -> Result<Self> {
+        self.detector.detector.threshold = threshold;
+        self.detector.detector.validate()?;
+        self.detector.threshold_source = source;
+        Ok(self)
+    }
+
+    /// Checks that a signal of `sample_rate` Hz carrying `carrier_hz` suits the model.
+    ///
+    /// # Errors
+    /// [`RuntimeError::SampleRateMismatch`], [`RuntimeError::CarrierMismatch`] (more
+    /// than 1 Hz off).
+    pub fn check_signal(&self, sample_rate: f64, carrier_hz: Option<f64>) -> Result<()> {
+        if sample_rate != self.front_end.sample_rate {
+            return Err(RuntimeError::SampleRateMismatch {
+                expected: self.front_end.sample_rate,
+                got: sample_rate,
+            });
+        }
+        if let Some(c) = carrier_hz {
+            let off = (c - self.front_end.carrier_hz).abs();
+            if off.is_nan() || off > 1.0 {
+                return Err(RuntimeError::CarrierMismatch {
+                    expected: self.front_end.carrier_hz,
+                    got: c,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `.NAME.TAG-PID` beside `path`.
+pub(crate) fn sibling(path: &Path, tag: &str) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
+    let s = format!(".{name}.{tag}-{}", std::process::id());
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.join(s),
+        _ => PathBuf::from(s),
+    }
+}
+
+/// Moves the folder `new` to `dir`, replacing `dir` if it exists (renamed aside first,
+/// removed last).
+pub(crate) fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
+    if let Some(p) = dir.parent() {
+        if !p.as_os_str().is_empty() {
+            std::fs::create_dir_all(p).map_err(|e| io(p, e))?;
+        }
+    }
+    if dir.exists() {
+        let old = sibling(dir, "old");
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))?;
+        }
+        std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
+        if let Err(e) = std::fs::rename(new, dir) {
+            let _ = std::fs::rename(&old, dir);
+            return Err(io(dir, e));
+        }
+        std::fs::remove_dir_all(&old).map_err(|e| io(&old, e))?;
+    } else {
+        std::fs::rename(new, dir).map_err(|e| io(dir, e))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,107 @@
+//! Whole recordings through the same [`Pipeline`] as live streams: every window score,
+//! decision and event of a recording, for `score`, `detect` and `eval`.
+
+use std::path::Path;
+
+use lsw_hw::{MemoryRecorder, Recorder, WavRecorder};
+
+use crate::error::{Result, RuntimeError};
+use crate::event::{DecisionInfo, Event, Output, WindowScore};
+use crate::model::Model;
+use crate::pipeline::{Pipeline, PipelineConfig, PipelineStats};
+use crate::sink::NullSink;
+
+/// Everything the pipeline said about one recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingRun {
+    /// Every window's score, in order (consecutive windows).
+    pub windows: Vec<WindowScore>,
+    /// Every decision.
+    pub decisions: Vec<DecisionInfo>,
+    /// Every event.
+    pub events: Vec<Event>,
+    /// The sample where window 0 starts, on the recording's clock.
+    pub first_window_start: i64,
+    /// Samples per window.
+    pub window_len: usize,
+    /// The recording's sample rate, Hz.
+    pub sample_rate: u32,
+    /// Counts.
+    pub stats: PipelineStats,
+}
+
+impl RecordingRun {
+    /// Recording time in seconds at which window 0 starts.
+    pub fn start_s(&self) -> f64 {
+        self.first_window_start as f64 / f64::from(self.sample_rate)
+    }
+
+    /// The window scores alone.
+    pub fn scores(&self) -> Vec<f32> {
+        self.windows.iter().map(|w| w.score).collect()
+    }
+}
+
+/// Runs a recorder to its end through a fresh pipeline and collects its outputs.
+///
+/// # Errors
+/// As [`Pipeline::new`] and [`Pipeline::step`].
+pub fn run_recorder<R: Recorder>(
+    recorder: R,
+    model: &Model,
+    config: &PipelineConfig,
+) -> Result<RecordingRun> {
+    let mut p = Pipeline::new(recorder, model, config, NullSink)?;
+    let (mut windows, mut decisions, mut events) = (Vec::new(), Vec::new(), Vec::new());
+    let stats = p.run(&mut |o| match o {
+        Output::Window(w) => windows.push(*w),
+        Output::Decision(d) => decisions.push(*d),
+        Output::Event(e) => events.push(*e),
+    })?;
+    Ok(RecordingRun {
+        windows,
+        decisions,
+        events,
+        first_window_start: p.first_window_start(),
+        window_len: p.window_len(),
+        sample_rate: p.sample_rate(),
+        stats,
+    })
+}
+
+/// Runs samples held in memory (see [`run_recorder`]).
+///
+/// # Errors
+/// As [`run_recorder`]; [`RuntimeError::Empty`] for no samples.
+pub fn run_samples(
+    samples: Vec<f32>,
+    sample_rate: u32,
+    model: &Model,
+    config: &PipelineConfig,
+) -> Result<RecordingRun> {
+    if samples.is_empty() {
+        return Err(RuntimeError::Empty("no samples to process".into()));
+    }
+    let rec = MemoryRecorder::new(samples, sample_rate, config.block_len).map_err(|e| {
+        RuntimeError::Recorder {
+            kind: lsw_hw::Error::kind(&e),
+            message: e.to_string(),
+        }
+    })?;
+    run_recorder(rec, model, config)
+}
+
+/// Runs a mono WAV file, streamed block by block (see [`run_recorder`]).
+///
+/// # Errors
+/// [`RuntimeError::Recorder`] for a file that cannot be opened as a mono WAV,
+/// [`RuntimeError::SampleRateMismatch`] for another rate than the model's, and as
+/// [`run_recorder`].
+pub fn run_wav(path: &Path, model: &Model, config: &PipelineConfig) -> Result<RecordingRun> {
+    let rec = WavRecorder::open(path, None).map_err(|e| RuntimeError::Recorder {
+        kind: lsw_hw::Error::kind(&e),
+        message: e.to_string(),
+    })?;
+    model.check_signal(f64::from(rec.sample_rate()), None)?;
+    run_recorder(rec, model, config)
+}
