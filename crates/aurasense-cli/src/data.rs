@@ -11,8 +11,9 @@ use lsw_hw::{ArmMotion, Dataset, RecordingMeta};
 
 /// Scenario of the paper's static-object approaches with the arm moving.
 pub const STATIC_OBJECT_SCENARIO: &str = "field-moving-arm-static-object";
-/// Scenario of the paper's hand-held moving objects.
-pub const MOVING_OBJECT_SCENARIO: &str = "field-moving-arm";
+/// Scenarios whose approaching objects move (hand-held): the moving-arm study with
+/// random trajectories and the static-arm study.
+pub const MOVING_OBJECT_SCENARIOS: [&str; 2] = ["field-moving-arm", "field-static-arm"];
 
 /// Upper bound on `--data` folders.
 pub const MAX_DATASETS: usize = 64;
@@ -39,10 +40,10 @@ impl Rec {
     }
 
     /// Whether the approaching object moves (the paper's "moving objects"): the
-    /// hand-held objects of `field-moving-arm`. Every other approach is of a static
-    /// object.
+    /// hand-held objects of `field-moving-arm` and `field-static-arm`. Every other
+    /// approach is of a static object.
     pub fn moving_object(&self) -> bool {
-        self.meta.scenario == MOVING_OBJECT_SCENARIO
+        MOVING_OBJECT_SCENARIOS.contains(&self.meta.scenario.as_str())
     }
 
     /// `static` or `moving` for an approach, empty for an obstacle-free recording.

@@ -131,6 +131,27 @@ fn sweep_and_noise() -> &'static (PathBuf, PathBuf) {
     })
 }
 
+/// `aurasense analyze WAV EXTRA... --json`: its one JSON object.
+fn analyze_json(wav: &Path, extra: &[&str]) -> Value {
+    let mut args = vec!["analyze", wav.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    args.push("--json");
+    json(&run(&args))
+}
+
+/// `aurasense calibrate --sweep SWEEP --noise NOISE EXTRA...`.
+fn calibrate(sweep: &Path, noise: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "calibrate",
+        "--sweep",
+        sweep.to_str().unwrap(),
+        "--noise",
+        noise.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
 fn tone(amplitude: f32, freq: f64, seconds: f64, rate: u32) -> Vec<f32> {
     let n = (seconds * f64::from(rate)).round() as usize;
     (0..n)
@@ -301,10 +322,7 @@ fn config_overrides_take_effect_and_unknown_keys_fail() {
     // The recordings carry half the carrier.
     let level = |ds: &str| {
         let wav = dir.join(ds).join("angle-sweep-120deg-000.wav");
-        f(
-            &json(&run(&["analyze", wav.to_str().unwrap(), "--json"])),
-            "carrier_amplitude",
-        )
+        f(&analyze_json(&wav, &[]), "carrier_amplitude")
     };
     let ratio = level("half") / level("default");
     assert!((ratio - 0.5).abs() < 0.01, "carrier ratio {ratio}");
@@ -357,7 +375,7 @@ fn analyze_json_makes_physical_sense_on_a_simulated_recording() {
     let ds = lsw_hw::Dataset::open(angle_dataset()).unwrap();
     let meta = ds.get("angle-sweep-0deg-000").expect("the 0 deg trial");
     let wav = ds.wav_path(meta);
-    let v = json(&run(&["analyze", wav.to_str().unwrap(), "--json"]));
+    let v = analyze_json(&wav, &[]);
     for key in [
         "file",
         "sample_rate",
@@ -442,7 +460,7 @@ fn analyze_reads_a_pure_tone_at_its_amplitude() {
     let dir = scratch("tone");
     let wav = dir.join("tone.wav");
     lsw_hw::wav::write_mono(&wav, &tone(0.25, 19_000.0, 1.0, FS), FS).unwrap();
-    let v = json(&run(&["analyze", wav.to_str().unwrap(), "--json"]));
+    let v = analyze_json(&wav, &[]);
     let a = f(&v, "carrier_amplitude");
     assert!((a / 0.25 - 1.0).abs() < 0.01, "amplitude {a}");
     assert!((f(&v, "carrier_dbfs") - 20.0 * 0.25f64.log10()).abs() < 0.1);
@@ -452,18 +470,12 @@ fn analyze_reads_a_pure_tone_at_its_amplitude() {
     // Off the carrier (a 17 kHz tone, outside the 18-20 kHz band) little is left.
     let off = dir.join("off.wav");
     lsw_hw::wav::write_mono(&off, &tone(0.25, 17_000.0, 1.0, FS), FS).unwrap();
-    let v = json(&run(&["analyze", off.to_str().unwrap(), "--json"]));
+    let v = analyze_json(&off, &[]);
     assert!(f(&v, "carrier_amplitude") < 0.25 * 0.1, "{v}");
     // At 20 kHz with --carrier 20000 (the pipe's carrier) and another sample rate.
     let pipe = dir.join("pipe.wav");
     lsw_hw::wav::write_mono(&pipe, &tone(0.1, 20_000.0, 0.5, 48_000), 48_000).unwrap();
-    let v = json(&run(&[
-        "analyze",
-        pipe.to_str().unwrap(),
-        "--carrier",
-        "20000",
-        "--json",
-    ]));
+    let v = analyze_json(&pipe, &["--carrier", "20000"]);
     assert_eq!(v["sample_rate"], 48_000);
     assert!((f(&v, "carrier_amplitude") / 0.1 - 1.0).abs() < 0.01, "{v}");
 }
@@ -479,26 +491,12 @@ fn analyze_and_calibrate_plot_write_pngs() {
     let ds = angle_dataset();
     let wav = ds.join("angle-sweep-120deg-000.wav");
     let png = dir.join("sub").join("analysis.png");
-    let v = json(&run(&[
-        "analyze",
-        wav.to_str().unwrap(),
-        "--plot",
-        png.to_str().unwrap(),
-        "--json",
-    ]));
+    let v = analyze_json(&wav, &["--plot", png.to_str().unwrap()]);
     assert_eq!(v["plot"].as_str(), png.to_str());
     assert!(is_png(&png));
     let (sweep, noise) = sweep_and_noise();
     let cal = dir.join("calibration.png");
-    let text = ok(&run(&[
-        "calibrate",
-        "--sweep",
-        sweep.to_str().unwrap(),
-        "--noise",
-        noise.to_str().unwrap(),
-        "--plot",
-        cal.to_str().unwrap(),
-    ]));
+    let text = ok(&calibrate(sweep, noise, &["--plot", cal.to_str().unwrap()]));
     assert!(text.contains("plot:"), "{text}");
     assert!(is_png(&cal));
     // Only the two PNGs (and the folder made for one) are left.
@@ -512,14 +510,7 @@ fn analyze_and_calibrate_plot_write_pngs() {
 #[test]
 fn calibrate_chooses_a_carrier_inside_the_sweep_band() {
     let (sweep, noise) = sweep_and_noise();
-    let v = json(&run(&[
-        "calibrate",
-        "--sweep",
-        sweep.to_str().unwrap(),
-        "--noise",
-        noise.to_str().unwrap(),
-        "--json",
-    ]));
+    let v = json(&calibrate(sweep, noise, &["--json"]));
     let c = f(&v, "carrier_hz");
     // Inside the searched band (15-25 kHz) and the sweep's 0-48 kHz; the simulated link's
     // strongest mode is at 18.6 kHz.
@@ -547,18 +538,11 @@ fn calibrate_chooses_a_carrier_inside_the_sweep_band() {
     assert!(f(paper, "below_best_db") >= 0.0);
 
     // A band that excludes 18.6 kHz moves the choice into it.
-    let v = json(&run(&[
-        "calibrate",
-        "--sweep",
-        sweep.to_str().unwrap(),
-        "--noise",
-        noise.to_str().unwrap(),
-        "--band-min",
-        "20000",
-        "--band-max",
-        "30000",
-        "--json",
-    ]));
+    let v = json(&calibrate(
+        sweep,
+        noise,
+        &["--band-min", "20000", "--band-max", "30000", "--json"],
+    ));
     assert!((20_000.0..=30_000.0).contains(&f(&v, "carrier_hz")), "{v}");
     assert!(v["paper_carrier"].is_null());
 }
@@ -604,10 +588,26 @@ fn bad_inputs_fail_with_one_line_and_leave_nothing_behind() {
     truncated.truncate(1000);
     std::fs::write(dir.join("truncated.wav"), truncated).unwrap();
 
-    let a = |extra: &[&'static str]| {
-        let mut v = vec!["analyze"];
-        v.extend_from_slice(extra);
-        v
+    // A case's arguments: its command's fixed words, then its own.
+    let with = |head: &[&'static str], extra: &[&'static str]| [head, extra].concat();
+    let a = |extra: &[&'static str]| with(&["analyze"], extra);
+    // simulate SCENARIO with seed 1 into `o`
+    let s = |scenario: &'static str, extra: &[&'static str]| {
+        with(
+            &[
+                "simulate",
+                "--scenario",
+                scenario,
+                "--seed",
+                "1",
+                "--out",
+                "o",
+            ],
+            extra,
+        )
+    };
+    let c = |sweep: &'static str, noise: &'static str, extra: &[&'static str]| {
+        with(&["calibrate", "--sweep", sweep, "--noise", noise], extra)
     };
     let cases: Vec<(Vec<&str>, &[i32], &str)> = vec![
         // analyze: files
@@ -634,63 +634,13 @@ fn bad_inputs_fail_with_one_line_and_leave_nothing_behind() {
         (a(&["tone.wav", "--analytic", "fft"]), &[2], "--analytic"),
         // simulate
         (
-            vec![
-                "simulate",
-                "--scenario",
-                "nope",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-            ],
+            s("nope", &[]),
             &[1],
             "unknown scenario `nope`; valid scenarios: rod-retreat",
         ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--trials",
-                "1e9",
-            ],
-            &[1, 2],
-            "--trials",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--trials",
-                "0",
-            ],
-            &[1],
-            "--trials",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--trials",
-                "many",
-            ],
-            &[2],
-            "--trials",
-        ),
+        (s("sweep", &["--trials", "1e9"]), &[1, 2], "--trials"),
+        (s("sweep", &["--trials", "0"]), &[1], "--trials"),
+        (s("sweep", &["--trials", "many"]), &[2], "--trials"),
         (
             vec![
                 "simulate",
@@ -704,166 +654,42 @@ fn bad_inputs_fail_with_one_line_and_leave_nothing_behind() {
             &[2],
             "--seed",
         ),
+        (s("field-static-arm", &["--days", "31"]), &[1], "--days"),
         (
-            vec![
-                "simulate",
-                "--scenario",
-                "field-static-arm",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--days",
-                "31",
-            ],
-            &[1],
-            "--days",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "field-static-arm",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--negatives",
-                "10001",
-            ],
+            s("field-static-arm", &["--negatives", "10001"]),
             &[1],
             "--negatives",
         ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--duration",
-                "3601",
-            ],
-            &[1],
-            "--duration",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--duration",
-                "-1",
-            ],
-            &[1],
-            "--duration -1",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--carrier",
-                "48000",
-            ],
-            &[1],
-            "--carrier",
-        ),
-        (
-            vec![
-                "simulate",
-                "--scenario",
-                "sweep",
-                "--seed",
-                "1",
-                "--out",
-                "o",
-                "--config",
-                "none.toml",
-            ],
-            &[1],
-            "none.toml",
-        ),
+        (s("sweep", &["--duration", "3601"]), &[1], "--duration"),
+        (s("sweep", &["--duration", "-1"]), &[1], "--duration -1"),
+        (s("sweep", &["--carrier", "48000"]), &[1], "--carrier"),
+        (s("sweep", &["--config", "none.toml"]), &[1], "none.toml"),
         (
             vec!["simulate", "--scenario", "sweep", "--seed", "1"],
             &[2],
             "--out",
         ),
         // calibrate
+        (c("missing.wav", "tone.wav", &[]), &[1], "missing.wav"),
         (
-            vec!["calibrate", "--sweep", "missing.wav", "--noise", "tone.wav"],
-            &[1],
-            "missing.wav",
-        ),
-        (
-            vec![
-                "calibrate",
-                "--sweep",
-                "tone.wav",
-                "--noise",
-                "text.wav",
-                "--plot",
-                "c.png",
-            ],
+            c("tone.wav", "text.wav", &["--plot", "c.png"]),
             &[1],
             "text.wav",
         ),
+        (c("tone.wav", "low.wav", &[]), &[1], "sample rates differ"),
+        (c("tone.wav", "silent.wav", &[]), &[1], "silent"),
         (
-            vec!["calibrate", "--sweep", "tone.wav", "--noise", "low.wav"],
-            &[1],
-            "sample rates differ",
-        ),
-        (
-            vec!["calibrate", "--sweep", "tone.wav", "--noise", "silent.wav"],
-            &[1],
-            "silent",
-        ),
-        (
-            vec![
-                "calibrate",
-                "--sweep",
-                "tone.wav",
-                "--noise",
-                "tone.wav",
-                "--band-max",
-                "60000",
-            ],
+            c("tone.wav", "tone.wav", &["--band-max", "60000"]),
             &[1],
             "--band-max",
         ),
         (
-            vec![
-                "calibrate",
-                "--sweep",
-                "tone.wav",
-                "--noise",
-                "tone.wav",
-                "--segment",
-                "1000000000",
-            ],
+            c("tone.wav", "tone.wav", &["--segment", "1000000000"]),
             &[1],
             "--segment",
         ),
         (
-            vec![
-                "calibrate",
-                "--sweep",
-                "tone.wav",
-                "--noise",
-                "tone.wav",
-                "--segment",
-                "65536",
-            ],
+            c("tone.wav", "tone.wav", &["--segment", "65536"]),
             &[1],
             "too short",
         ),

@@ -234,8 +234,11 @@ pub fn plot_roc(roc: &Roc, marks: &[ThresholdChoice], path: &Path, size: PlotSiz
 pub struct Trace<'a> {
     /// Title above the plot.
     pub title: &'a str,
-    /// Per-window scores; window `k` covers `[k, k + 1) * window_s`.
+    /// Per-window scores; window `k` covers `start_s + [k, k + 1) * window_s`.
     pub scores: &'a [f32],
+    /// Stream time in seconds where window 0 starts (0 for a detector fed from the
+    /// stream's start; the pipeline's first window starts after its context).
+    pub start_s: f64,
     /// Duration of one score window in seconds.
     pub window_s: f64,
     /// The detector's decisions (their means are drawn at their times).
@@ -308,7 +311,7 @@ fn draw_trace<DB: DrawingBackend>(
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(trace.title, ("sans-serif", 24)).map_err(e)?;
-    let t_end = (trace.scores.len() as f64 * trace.window_s)
+    let t_end = (trace.start_s + trace.scores.len() as f64 * trace.window_s)
         .max(trace.envelope.map_or(0.0, |(x, r)| x.len() as f64 / r))
         .max(trace.impact_s.unwrap_or(0.0))
         .max(trace.window_s);
@@ -375,7 +378,7 @@ fn draw_trace<DB: DrawingBackend>(
                 .scores
                 .iter()
                 .enumerate()
-                .map(|(k, &s)| ((k as f64 + 0.5) * w, f64::from(s))),
+                .map(|(k, &s)| (trace.start_s + (k as f64 + 0.5) * w, f64::from(s))),
             RGBColor(120, 160, 230).stroke_width(1),
         ))
         .map_err(e)?
@@ -439,6 +442,13 @@ fn draw_trace<DB: DrawingBackend>(
 /// write; [`DetectError::InvalidParameter`] for a non-positive `window_s` or envelope
 /// rate.
 pub fn plot_trace(trace: &Trace<'_>, path: &Path, size: PlotSize) -> Result<()> {
+    if !trace.start_s.is_finite() {
+        return Err(DetectError::invalid(
+            "start_s",
+            trace.start_s,
+            "must be finite",
+        ));
+    }
     if !(trace.window_s.is_finite() && trace.window_s > 0.0) {
         return Err(DetectError::invalid(
             "window_s",

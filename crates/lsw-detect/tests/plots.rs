@@ -68,6 +68,7 @@ fn trace_plot_writes_png_and_svg_with_events() {
     let trace = Trace {
         title: "score trace",
         scores: &scores,
+        start_s: 0.0,
         window_s: cfg.window_s,
         decisions: &decisions,
         events: &events,

@@ -56,13 +56,48 @@ pub enum Feature {
     /// Not in the paper: the same block-averaged context for the phase deviation `psi`.
     /// Needs `context % window == 0`.
     ContextPhase,
+    /// The real part of the analytic signal itself, `Re z[n]` (carrier included): the
+    /// other reading of the paper's "windowed analytic signals". Always z-scored over
+    /// the 0.3 s context, whose standard deviation is about the carrier's RMS, so the
+    /// channel is carrier-relative by construction.
+    AnalyticReal,
+    /// The imaginary part, `Im z[n]`, normalised as [`Feature::AnalyticReal`].
+    AnalyticImag,
+}
+
+/// Which raw signal a [`Feature`] is computed from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RawSignal {
+    /// `|z|`.
+    Envelope,
+    /// The carrier-removed unwrapped phase.
+    Phase,
+    /// `Re z`.
+    Real,
+    /// `Im z`.
+    Imag,
 }
 
 impl Feature {
     /// True for the channels whose raw samples are the envelope (`envelope`,
-    /// `context_envelope`), false for the phase-deviation channels.
+    /// `context_envelope`).
     pub fn is_envelope(self) -> bool {
         matches!(self, Self::Envelope | Self::ContextEnvelope)
+    }
+
+    /// The raw signal the channel is made of.
+    pub fn raw(self) -> RawSignal {
+        match self {
+            Self::Envelope | Self::ContextEnvelope => RawSignal::Envelope,
+            Self::PhaseDeviation | Self::ContextPhase => RawSignal::Phase,
+            Self::AnalyticReal => RawSignal::Real,
+            Self::AnalyticImag => RawSignal::Imag,
+        }
+    }
+
+    /// True for the parts of `z` itself (always z-scored).
+    pub fn is_analytic_part(self) -> bool {
+        matches!(self, Self::AnalyticReal | Self::AnalyticImag)
     }
 
     /// True for the block-averaged whole-context channels.

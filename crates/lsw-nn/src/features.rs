@@ -43,7 +43,7 @@
 use lsw_dsp::analytic::PhaseUnwrapper;
 use lsw_dsp::Complex32;
 
-use crate::config::{CnnConfig, Feature, Normalisation};
+use crate::config::{CnnConfig, Feature, Normalisation, RawSignal};
 use crate::error::{check_len, NnError, Result};
 
 /// The carrier-removed phase unwrapper for `cfg` (reference `carrier_hz`).
@@ -148,6 +148,11 @@ pub(crate) fn normalise(
     newer: &[f64],
     out: &mut [f32],
 ) {
+    if feature.is_analytic_part() {
+        // the parts of z: always z-scored (their context std is the carrier's RMS)
+        normalise_channel(older, newer, cfg.norm_eps, out);
+        return;
+    }
     match (cfg.normalisation, feature.is_context()) {
         (Normalisation::ZScore, false) => normalise_channel(older, newer, cfg.norm_eps, out),
         (Normalisation::ZScore, true) => context_channel(older, newer, cfg.norm_eps, out),
@@ -272,8 +277,9 @@ impl FeatureSeries {
     pub fn from_analytic(cfg: &CnnConfig, z: &[Complex32]) -> Result<Self> {
         cfg.validate()?;
         check_finite_z("z", z)?;
+        let wants = |r: RawSignal| cfg.features.iter().any(|f| f.raw() == r);
         let mut psi = Vec::new();
-        if cfg.features.iter().any(|f| !f.is_envelope()) {
+        if wants(RawSignal::Phase) {
             psi = vec![0.0; z.len()];
             unwrapper(cfg)?
                 .process(z, &mut psi)
@@ -281,7 +287,7 @@ impl FeatureSeries {
                     reason: e.to_string(),
                 })?;
         }
-        let env: Vec<f64> = if cfg.features.iter().any(|f| f.is_envelope()) {
+        let env: Vec<f64> = if wants(RawSignal::Envelope) {
             z.iter().map(|&c| magnitude(c)).collect()
         } else {
             Vec::new()
@@ -289,12 +295,11 @@ impl FeatureSeries {
         let channels = cfg
             .features
             .iter()
-            .map(|f| {
-                if f.is_envelope() {
-                    env.clone()
-                } else {
-                    psi.clone()
-                }
+            .map(|f| match f.raw() {
+                RawSignal::Envelope => env.clone(),
+                RawSignal::Phase => psi.clone(),
+                RawSignal::Real => z.iter().map(|c| f64::from(c.re)).collect(),
+                RawSignal::Imag => z.iter().map(|c| f64::from(c.im)).collect(),
             })
             .collect();
         Ok(Self {
@@ -572,6 +577,41 @@ mod tests {
         for c in [2, 3] {
             let sum: f32 = out[c * 16..(c + 1) * 16].iter().sum();
             assert!(sum.abs() < 1e-2 * 16.0, "channel {c}: {sum}");
+        }
+    }
+
+    #[test]
+    fn analytic_parts_are_zscored_over_the_context_whatever_the_normalisation() {
+        let z: Vec<Complex32> = (0..100)
+            .map(|i| {
+                let t = i as f32 * 0.9;
+                Complex32::new(0.3 * t.cos() + 0.01 * (i % 7) as f32, 0.3 * t.sin())
+            })
+            .collect();
+        for norm in [Normalisation::ZScore, Normalisation::CarrierRelative] {
+            let cfg = CnnConfig {
+                features: vec![Feature::AnalyticReal, Feature::AnalyticImag],
+                normalisation: norm,
+                ..tiny()
+            };
+            let s = FeatureSeries::from_analytic(&cfg, &z).unwrap();
+            let mut out = vec![0.0; 16];
+            s.write_window(&cfg, 60, &mut out).unwrap();
+            for (c, part) in [|c: &Complex32| c.re, |c: &Complex32| c.im]
+                .iter()
+                .enumerate()
+            {
+                let ctx: Vec<f64> = z[28..60].iter().map(|v| f64::from(part(v))).collect();
+                let m = ctx.iter().sum::<f64>() / 32.0;
+                let sd = (ctx.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 32.0).sqrt();
+                for i in 0..8 {
+                    let want = (ctx[24 + i] - m) / (sd + cfg.norm_eps);
+                    assert!(
+                        (f64::from(out[c * 8 + i]) - want).abs() < 1e-5,
+                        "{norm:?} {c} {i}"
+                    );
+                }
+            }
         }
     }
 

@@ -35,7 +35,7 @@ pub mod train;
 
 pub use candle_core::Device;
 pub use checkpoint::{Checkpoint, EpochMetrics, TrainingMeta};
-pub use config::{CnnConfig, Feature, LrSchedule, Normalisation, Preset, TrainConfig};
+pub use config::{CnnConfig, Feature, LrSchedule, Normalisation, Preset, RawSignal, TrainConfig};
 pub use error::{NnError, Result};
 pub use features::FeatureSeries;
 pub use model::{conv1d_kernel_grad, Cnn, CnnModel, ConvTape};

@@ -13,6 +13,7 @@
 //! end of each `process` call (or when the batch buffer is full). Nothing in this module
 //! allocates per block; candle's forward pass allocates its own tensors.
 
+use crate::config::RawSignal;
 use crate::error::{NnError, Result};
 use lsw_dsp::analytic::PhaseUnwrapper;
 use lsw_dsp::Complex32;
@@ -134,7 +135,12 @@ impl StreamScorer {
                 let p = self.psi[k];
                 let cfg = self.model.config();
                 for (ring, f) in self.rings.iter_mut().zip(&cfg.features) {
-                    ring[self.pos] = if f.is_envelope() { a } else { p };
+                    ring[self.pos] = match f.raw() {
+                        RawSignal::Envelope => a,
+                        RawSignal::Phase => p,
+                        RawSignal::Real => f64::from(c.re),
+                        RawSignal::Imag => f64::from(c.im),
+                    };
                 }
                 self.pos = (self.pos + 1) % context as usize;
                 self.seen += 1;

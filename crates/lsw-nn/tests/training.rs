@@ -305,6 +305,11 @@ fn streaming_equals_batch_scoring_for_any_block_split() {
             lsw_nn::Feature::ContextPhase,
         ],
         normalisation: lsw_nn::Normalisation::CarrierRelative,
+        ..cfg.clone()
+    });
+    // the other reading of the paper's input: the analytic signal's own parts
+    check_stream_vs_batch(&CnnConfig {
+        features: vec![lsw_nn::Feature::AnalyticReal, lsw_nn::Feature::AnalyticImag],
         ..cfg
     });
 }

@@ -400,6 +400,46 @@ fn check_peer_addr(name: &'static str, addr: SocketAddr) -> Result<(), Heartbeat
     Ok(())
 }
 
+/// Fails with [`HeartbeatError::InvalidConfig`] (the value in ms) unless `value` lies
+/// within `range` (inclusive); `reason` states the range.
+fn check_duration(
+    name: &'static str,
+    value: Duration,
+    (min, max): (Duration, Duration),
+    reason: &'static str,
+) -> Result<(), HeartbeatError> {
+    if value < min || value > max {
+        return Err(HeartbeatError::config(
+            name,
+            format_args!("{} ms", value.as_secs_f64() * 1e3),
+            reason,
+        ));
+    }
+    Ok(())
+}
+
+/// Binds a UDP socket at `bind`, connects it to `target` if given, makes it
+/// non-blocking, and returns it with its local address (read after the connect, which
+/// may fix the local IP).
+fn open_socket(
+    bind: SocketAddr,
+    target: Option<SocketAddr>,
+) -> Result<(UdpSocket, SocketAddr), HeartbeatError> {
+    let socket = UdpSocket::bind(bind).map_err(|e| HeartbeatError::io("bind", bind, e))?;
+    if let Some(target) = target {
+        socket
+            .connect(target)
+            .map_err(|e| HeartbeatError::io("connect", target, e))?;
+    }
+    socket
+        .set_nonblocking(true)
+        .map_err(|e| HeartbeatError::io("set_nonblocking", bind, e))?;
+    let local = socket
+        .local_addr()
+        .map_err(|e| HeartbeatError::io("local_addr", bind, e))?;
+    Ok((socket, local))
+}
+
 /// The configuration of a [`UdpHeartbeat`] (the sending side).
 ///
 /// Serialised as `{"target": "127.0.0.1:9870", "bind": "127.0.0.1:0", "period_ms": 20}`
@@ -436,13 +476,12 @@ impl HeartbeatConfig {
     /// has port 0 or an unspecified IP, or `bind` and `target` are of different IP
     /// families.
     pub fn validate(&self) -> Result<(), HeartbeatError> {
-        if self.period < Self::MIN_PERIOD || self.period > Self::MAX_PERIOD {
-            return Err(HeartbeatError::config(
-                "period",
-                format_args!("{} ms", self.period.as_secs_f64() * 1e3),
-                "must be between 1 ms and 1 s",
-            ));
-        }
+        check_duration(
+            "period",
+            self.period,
+            (Self::MIN_PERIOD, Self::MAX_PERIOD),
+            "must be between 1 ms and 1 s",
+        )?;
         check_peer_addr("target", self.target)?;
         if self.bind.is_ipv4() != self.target.is_ipv4() {
             return Err(HeartbeatError::config(
@@ -532,17 +571,7 @@ impl UdpHeartbeat {
     /// [`HeartbeatError::Io`] if the socket cannot be bound or connected.
     pub fn new(config: &HeartbeatConfig) -> Result<Self, HeartbeatError> {
         config.validate()?;
-        let socket =
-            UdpSocket::bind(config.bind).map_err(|e| HeartbeatError::io("bind", config.bind, e))?;
-        socket
-            .connect(config.target)
-            .map_err(|e| HeartbeatError::io("connect", config.target, e))?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|e| HeartbeatError::io("set_nonblocking", config.bind, e))?;
-        let local = socket
-            .local_addr()
-            .map_err(|e| HeartbeatError::io("local_addr", config.bind, e))?;
+        let (socket, local) = open_socket(config.bind, Some(config.target))?;
         Ok(UdpHeartbeat {
             socket,
             local,
@@ -745,13 +774,12 @@ impl MonitorConfig {
     /// [`HeartbeatError::InvalidConfig`] if `timeout` is outside 1 ms to 60 s, or
     /// `expected_source` has port 0 or an unspecified IP.
     pub fn validate(&self) -> Result<(), HeartbeatError> {
-        if self.timeout < Self::MIN_TIMEOUT || self.timeout > Self::MAX_TIMEOUT {
-            return Err(HeartbeatError::config(
-                "timeout",
-                format_args!("{} ms", self.timeout.as_secs_f64() * 1e3),
-                "must be between 1 ms and 60 s",
-            ));
-        }
+        check_duration(
+            "timeout",
+            self.timeout,
+            (Self::MIN_TIMEOUT, Self::MAX_TIMEOUT),
+            "must be between 1 ms and 60 s",
+        )?;
         if let Some(src) = self.expected_source {
             check_peer_addr("expected_source", src)?;
         }
@@ -870,14 +898,7 @@ impl HeartbeatMonitor {
     /// [`HeartbeatError::Io`] if the address cannot be bound.
     pub fn bind(config: &MonitorConfig) -> Result<Self, HeartbeatError> {
         config.validate()?;
-        let socket =
-            UdpSocket::bind(config.bind).map_err(|e| HeartbeatError::io("bind", config.bind, e))?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|e| HeartbeatError::io("set_nonblocking", config.bind, e))?;
-        let local = socket
-            .local_addr()
-            .map_err(|e| HeartbeatError::io("local_addr", config.bind, e))?;
+        let (socket, local) = open_socket(config.bind, None)?;
         Ok(HeartbeatMonitor {
             socket,
             local,

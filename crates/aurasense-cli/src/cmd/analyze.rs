@@ -87,10 +87,9 @@
 //! for the band, a zero-length, too short or all-silent recording, and out-of-range
 //! options are one-line errors (exit 1).
 
-use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use lsw_dsp::bandpass::{Bandpass, BandpassConfig, DEFAULT_ORDER};
 use lsw_dsp::cusum::{ChangeDirection, CusumConfig, StreamingCusum};
 use lsw_dsp::envelope::{AnalyticMode, EnvelopeConfig, EnvelopeExtractor};
@@ -99,6 +98,10 @@ use lsw_dsp::spectra::{welch, Spectrum, WelchConfig};
 use plotters::prelude::*;
 use serde::Serialize;
 
+use super::wav_common::{
+    check_flag, check_png_path, draw_err, file_label, in_parallel, median, min_max, padded,
+    print_report, read_recording, write_png, Png,
+};
 use crate::util;
 
 /// Samples per processing chunk (and progress step).
@@ -118,8 +121,6 @@ const SCALOGRAM_ROWS: usize = 96;
 const SCALOGRAM_F_MIN: f64 = 1.0;
 const SCALOGRAM_F_MAX: f64 = 500.0;
 const SCALOGRAM_RANGE_DB: f64 = 40.0;
-/// Most samples a WAV file may declare (the RIFF limit of 32-bit float mono).
-const MAX_WAV_SAMPLES: u64 = (u32::MAX / 4) as u64;
 
 /// How the analytic signal is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -306,14 +307,6 @@ struct Report {
     plot: Option<String>,
 }
 
-/// Checks that `v` is finite and within `[lo, hi]`, naming `flag`.
-pub(crate) fn check_flag(flag: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
-    if !(v.is_finite() && v >= lo && v <= hi) {
-        bail!("{flag} {v}: must be between {lo} and {hi}");
-    }
-    Ok(())
-}
-
 /// Runs `aurasense analyze`.
 pub fn run(args: Args) -> Result<()> {
     let threads = util::threads(args.threads)?;
@@ -376,18 +369,7 @@ pub fn run(args: Args) -> Result<()> {
 
     let psd_job = || psd_for_snr(analysed, fs_f);
     let env_job = || envelope_pass(&x, fs, &args, skip_n);
-    let (psd, env) = if threads > 1 {
-        std::thread::scope(|s| {
-            let h = s.spawn(psd_job);
-            let env = env_job();
-            let psd = h
-                .join()
-                .unwrap_or_else(|_| Err(anyhow!("PSD thread panicked")));
-            (psd, env)
-        })
-    } else {
-        (psd_job(), env_job())
-    };
+    let (psd, env) = in_parallel(threads > 1, "PSD", psd_job, env_job);
     let (psd, env) = (psd?, env?);
     let snr = measure_snr(&psd, args.carrier, args.bandwidth, args.snr_guard)
         .with_context(|| format!("{shown}: SNR"))?;
@@ -398,11 +380,7 @@ pub fn run(args: Args) -> Result<()> {
     let carrier_amplitude = std::f64::consts::SQRT_2 * carrier_rms;
 
     // The block envelope after --skip, its baseline, and the CUSUM.
-    let first = env
-        .time_s
-        .iter()
-        .position(|t| *t >= args.skip)
-        .unwrap_or(env.time_s.len());
+    let first = first_at_or_after(&env.time_s, args.skip);
     let times = &env.time_s[first..];
     let values = &env.value[first..];
     if values.len() < 2 {
@@ -436,11 +414,7 @@ pub fn run(args: Args) -> Result<()> {
             directions.push(a.direction);
         }
     }
-    let (e_min, e_max) = values
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
+    let (e_min, e_max) = min_max(values);
     let e_mean = values.iter().sum::<f64>() / values.len() as f64;
 
     if let Some(path) = &args.plot {
@@ -449,17 +423,11 @@ pub fn run(args: Args) -> Result<()> {
             file_label(&args.input),
             args.carrier,
             20.0 * carrier_amplitude.log10(),
-            snr.snr_db
-                .map_or_else(|| "n/a".to_string(), |v| format!("{v:.1} dB")),
+            snr_text(snr.snr_db),
             alarms_s.len()
         );
-        let dec_first = env
-            .dec_time_s
-            .iter()
-            .position(|t| *t >= args.skip)
-            .unwrap_or(env.dec_time_s.len());
+        let dec_first = first_at_or_after(&env.dec_time_s, args.skip);
         let view = PlotData {
-            title: &title,
             times,
             relative: &relative,
             alarms_s: &alarms_s,
@@ -468,7 +436,7 @@ pub fn run(args: Args) -> Result<()> {
             dec_rate: env.dec_rate,
             t_end: x.len() as f64 / fs_f,
         };
-        write_png(path, |p| draw_analysis(p, &view))?;
+        write_png(path, &title, |p| draw_analysis(p, &view))?;
     }
 
     let report = Report {
@@ -505,15 +473,18 @@ pub fn run(args: Args) -> Result<()> {
         cusum_directions: directions,
         plot: args.plot.as_ref().map(|p| p.display().to_string()),
     };
-    let mut out = std::io::stdout().lock();
-    if args.json {
-        let text = serde_json::to_string(&report).context("JSON report")?;
-        writeln!(out, "{text}").context("writing stdout")?;
-    } else {
-        out.write_all(summary(&report).as_bytes())
-            .context("writing stdout")?;
-    }
-    Ok(())
+    print_report(args.json, &report, summary)
+}
+
+/// The index of the first of the increasing `times` at or after `t0` (`times.len()`
+/// when none).
+fn first_at_or_after(times: &[f64], t0: f64) -> usize {
+    times.iter().position(|t| *t >= t0).unwrap_or(times.len())
+}
+
+/// The SNR as the summary and the plot title show it.
+fn snr_text(snr_db: Option<f64>) -> String {
+    snr_db.map_or_else(|| "n/a".to_string(), |v| format!("{v:.1} dB"))
 }
 
 /// The human-readable summary.
@@ -533,8 +504,7 @@ fn summary(r: &Report) -> String {
     );
     s += &format!(
         "SNR {} (carrier power within ±{} Hz vs the band's median noise density {:.3e} FS²/Hz; noise RMS {:.3e})\n",
-        r.snr_db
-            .map_or_else(|| "n/a".to_string(), |v| format!("{v:.1} dB")),
+        snr_text(r.snr_db),
         r.snr_guard_hz,
         r.noise_psd,
         r.noise_rms
@@ -579,53 +549,6 @@ fn rms(x: &[f32]) -> f64 {
         return 0.0;
     }
     (x.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
-}
-
-/// Median of `x`, `None` when empty.
-pub(crate) fn median(x: &[f64]) -> Option<f64> {
-    let mut v = x.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(v[n / 2]),
-        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
-    }
-}
-
-/// Reads a mono WAV file of any rate: its samples and rate. Rejects a missing file, a
-/// file that is not a WAV, a header that claims more samples than the file holds, an
-/// empty and an all-silent recording, each with a message naming the file.
-pub(crate) fn read_recording(path: &Path) -> Result<(Vec<f32>, u32)> {
-    let shown = path.display();
-    let meta = std::fs::metadata(path).with_context(|| format!("{shown}: cannot read"))?;
-    if !meta.is_file() {
-        bail!("{shown}: not a file");
-    }
-    let reader = hound::WavReader::open(path)
-        .map_err(|e| anyhow!("{shown}: not a readable WAV file ({e})"))?;
-    let spec = reader.spec();
-    let declared = u64::from(reader.len());
-    let bytes = declared * u64::from(spec.bits_per_sample.div_ceil(8));
-    if declared > MAX_WAV_SAMPLES || bytes > meta.len() {
-        bail!(
-            "{shown}: the WAV header declares {declared} samples, more than the file's {} bytes hold (truncated?)",
-            meta.len()
-        );
-    }
-    drop(reader);
-    let (x, rate) = lsw_hw::wav::read_mono_with_rate(path)
-        .map_err(|e| anyhow!("{}", e).context(format!("{shown}: cannot read the recording")))?;
-    if x.is_empty() {
-        bail!("{shown}: the recording is empty (0 samples)");
-    }
-    if x.iter().all(|v| *v == 0.0) {
-        bail!(
-            "{shown}: the recording is silent (all {} samples are 0)",
-            x.len()
-        );
-    }
-    Ok((x, rate))
 }
 
 /// The Welch PSD used for the SNR and its parameters.
@@ -799,7 +722,6 @@ fn envelope_pass(x: &[f32], fs: u32, args: &Args, skip_n: usize) -> Result<Envel
 
 /// The data of the analysis plot.
 struct PlotData<'a> {
-    title: &'a str,
     times: &'a [f64],
     relative: &'a [f64],
     alarms_s: &'a [f64],
@@ -807,59 +729,6 @@ struct PlotData<'a> {
     dec_t0: f64,
     dec_rate: f64,
     t_end: f64,
-}
-
-/// The file name of `path` for titles.
-pub(crate) fn file_label(path: &Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
-}
-
-/// Fails unless `path` ends in `.png` (any case).
-pub(crate) fn check_png_path(flag: &str, path: &Path) -> Result<()> {
-    let ok = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    if !ok || path.file_name().is_none() {
-        bail!("{flag} {}: must be a .png file", path.display());
-    }
-    Ok(())
-}
-
-/// The drawing area plots are drawn on.
-pub(crate) type Png<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
-
-/// Plot size, pixels.
-pub(crate) const PLOT_SIZE: (u32, u32) = (1200, 900);
-
-/// Draws a PNG with `draw` into a temporary sibling of `path` and renames it into place
-/// (nothing is left behind on failure).
-pub(crate) fn write_png(path: &Path, draw: impl FnOnce(&Png<'_>) -> Result<()>) -> Result<()> {
-    lsw_detect::plot::register_bundled_font().context("plot font")?;
-    util::ensure_parent(path)?;
-    let name = file_label(path);
-    let tmp_name = format!(".{name}.tmp-{}.png", std::process::id());
-    let tmp = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.join(tmp_name),
-        _ => PathBuf::from(tmp_name),
-    };
-    let res = (|| -> Result<()> {
-        {
-            let root = BitMapBackend::new(&tmp, PLOT_SIZE).into_drawing_area();
-            draw(&root)?;
-            root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-        }
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res
 }
 
 /// A perceptual dark-blue → green → yellow map (viridis control points), `t` in [0, 1].
@@ -883,38 +752,13 @@ pub(crate) fn viridis(t: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// Converts a plotters error to anyhow.
-pub(crate) fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow!("drawing the plot: {e}")
-}
-
-/// `(lo, hi)` padded by 5 %, or a unit range around a constant.
-pub(crate) fn padded(lo: f64, hi: f64) -> (f64, f64) {
-    if lo.is_finite() && hi.is_finite() && hi > lo {
-        let pad = 0.05 * (hi - lo);
-        (lo - pad, hi + pad)
-    } else if lo.is_finite() {
-        let d = lo.abs().max(1e-12) * 1e-3;
-        (lo - d, lo + d)
-    } else {
-        (0.0, 1.0)
-    }
-}
-
 fn draw_analysis(root: &Png<'_>, d: &PlotData<'_>) -> Result<()> {
-    root.fill(&WHITE).map_err(draw_err)?;
-    let root = root.titled(d.title, ("sans-serif", 22)).map_err(draw_err)?;
     let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 * 2 / 5);
     let t0 = d.times.first().copied().unwrap_or(0.0).min(d.dec_t0);
     let t1 = d.t_end.max(t0 + 1e-3);
 
     // Top: the relative envelope with the CUSUM alarms.
-    let (lo, hi) = d
-        .relative
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
+    let (lo, hi) = min_max(d.relative);
     let (lo, hi) = padded(lo, hi);
     let mut chart = ChartBuilder::on(&top)
         .margin(12)
@@ -1000,11 +844,7 @@ fn envelope_points(t: &[f64], v: &[f64], buckets: usize) -> Vec<(f64, f64)> {
     let per = v.len().div_ceil(buckets.max(1)).max(1);
     let mut out = Vec::with_capacity(2 * buckets + 2);
     for (tc, vc) in t.chunks(per).zip(v.chunks(per)) {
-        let (lo, hi) = vc
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                (a.min(*x), b.max(*x))
-            });
+        let (lo, hi) = min_max(vc);
         out.push((tc[0], lo));
         out.push((tc[0], hi));
     }

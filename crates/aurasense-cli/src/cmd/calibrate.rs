@@ -49,16 +49,16 @@
 //! | `paper_carrier` | `{frequency_hz, snr_db, below_best_db}` at the bin nearest 19 kHz, or `null` outside the band |
 //! | `plot` | the PNG written, or `null` |
 
-use std::io::Write as _;
 use std::path::PathBuf;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use lsw_dsp::spectra::{select_carrier, welch, Spectrum, WelchConfig, DEFAULT_CARRIER_BAND};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::analyze::{
-    check_flag, check_png_path, draw_err, median, read_recording, write_png, Png,
+use super::wav_common::{
+    check_flag, check_png_path, draw_err, file_label, in_parallel, median, min_max, padded,
+    print_report, read_recording, write_png, Png,
 };
 use crate::util;
 
@@ -255,18 +255,12 @@ pub fn run(args: Args) -> Result<()> {
         pb.inc(1);
         r
     };
-    let (s_psd, n_psd) = if threads > 1 {
-        std::thread::scope(|s| {
-            let h = s.spawn(|| psd(&noise, &noise_shown));
-            let a = psd(&sweep, &sweep_shown);
-            let b = h
-                .join()
-                .unwrap_or_else(|_| Err(anyhow!("PSD thread panicked")));
-            (a, b)
-        })
-    } else {
-        (psd(&sweep, &sweep_shown), psd(&noise, &noise_shown))
-    };
+    let (s_psd, n_psd) = in_parallel(
+        threads > 1,
+        "PSD",
+        || psd(&sweep, &sweep_shown),
+        || psd(&noise, &noise_shown),
+    );
     pb.finish_and_clear();
     let (s_psd, n_psd) = (s_psd?, n_psd?);
 
@@ -336,11 +330,10 @@ pub fn run(args: Args) -> Result<()> {
             "carrier {:.0} Hz: SNR {:.1} dB ({} / {})",
             choice.frequency_hz,
             best,
-            super::analyze::file_label(&args.sweep),
-            super::analyze::file_label(&args.noise)
+            file_label(&args.sweep),
+            file_label(&args.noise)
         );
         let view = PlotData {
-            title: &title,
             sweep: &s_psd,
             noise: &n_psd,
             snr: &snr,
@@ -348,7 +341,7 @@ pub fn run(args: Args) -> Result<()> {
             chosen: (choice.frequency_hz, best),
             runner_ups: &runner_ups,
         };
-        write_png(path, |p| draw_calibration(p, &view))?;
+        write_png(path, &title, |p| draw_calibration(p, &view))?;
     }
 
     let report = Report {
@@ -375,15 +368,7 @@ pub fn run(args: Args) -> Result<()> {
         paper_carrier: paper,
         plot: args.plot.as_ref().map(|p| p.display().to_string()),
     };
-    let mut out = std::io::stdout().lock();
-    if args.json {
-        let text = serde_json::to_string(&report).context("JSON report")?;
-        writeln!(out, "{text}").context("writing stdout")?;
-    } else {
-        out.write_all(summary(&report).as_bytes())
-            .context("writing stdout")?;
-    }
-    Ok(())
+    print_report(args.json, &report, summary)
 }
 
 /// Local maxima of the SNR (`(bin, dB)` over the band, in frequency order), best
@@ -459,7 +444,6 @@ fn summary(r: &Report) -> String {
 
 /// The data of the calibration plot.
 struct PlotData<'a> {
-    title: &'a str,
     sweep: &'a Spectrum,
     noise: &'a Spectrum,
     snr: &'a [(usize, f64)],
@@ -469,8 +453,6 @@ struct PlotData<'a> {
 }
 
 fn draw_calibration(root: &Png<'_>, d: &PlotData<'_>) -> Result<()> {
-    root.fill(&WHITE).map_err(draw_err)?;
-    let root = root.titled(d.title, ("sans-serif", 22)).map_err(draw_err)?;
     let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 / 2);
     let khz = |f: f64| f / 1000.0;
     let f_end = khz(d.sweep.frequencies_hz.last().copied().unwrap_or(1.0)).max(1e-3);
@@ -548,12 +530,8 @@ fn draw_calibration(root: &Png<'_>, d: &PlotData<'_>) -> Result<()> {
 
     // Bottom: the SNR across the band.
     let pts: Vec<(f64, f64)> = d.snr.iter().map(|(k, v)| (khz(f[*k]), *v)).collect();
-    let (slo, shi) = pts
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
-        });
-    let (slo, shi) = super::analyze::padded(slo, shi);
+    let (slo, shi) = min_max(pts.iter().map(|p| &p.1));
+    let (slo, shi) = padded(slo, shi);
     let mut chart = ChartBuilder::on(&bottom)
         .margin(12)
         .x_label_area_size(40)

@@ -7,8 +7,8 @@
 //! window scores, positive when `>= threshold`.
 //!
 //! The JSON (`--json`, one object on stdout) has: `tpr_static` (approaches of static
-//! objects: every scenario but `field-moving-arm`), `tpr_moving` (hand-held moving
-//! objects, `field-moving-arm`), `tnr` (all obstacle-free datapoints), `accuracy` (all
+//! objects: every scenario but `field-moving-arm` and `field-static-arm`), `tpr_moving`
+//! (hand-held moving objects of those two), `tnr` (all obstacle-free datapoints), `accuracy` (all
 //! datapoints), `window_accuracy` (the 0.01 s windows of the datapoints' recordings:
 //! those inside a positive datapoint labelled 1, every window of an obstacle-free
 //! recording labelled 0, a window positive when its score `>= 0.5`), `auc` (ROC AUC of
@@ -69,9 +69,12 @@ pub struct Args {
 }
 
 /// A recording's scores with its metadata.
-struct Scored {
-    rec: Rec,
-    trial: TrialScores,
+#[derive(Debug, Clone)]
+pub struct Scored {
+    /// The recording.
+    pub rec: Rec,
+    /// Its metadata and window scores, as lsw-detect evaluates them.
+    pub trial: TrialScores,
 }
 
 /// One 0.01 s window of the evaluation.
@@ -171,26 +174,42 @@ fn plot_atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()
     r
 }
 
-/// Runs `aurasense eval`.
-pub fn run(a: Args) -> Result<()> {
-    if let Some(t) = a.threshold {
-        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
-            bail!("--threshold {t}: must lie in [0, 1]");
-        }
-    }
+/// Scored recordings and their datapoints: everything the metrics at any threshold
+/// are computed from.
+#[derive(Debug)]
+pub struct Evaluation {
+    /// Every evaluated recording with its window scores.
+    pub scored: Vec<Scored>,
+    /// The paper's datapoints (their scores do not depend on the threshold).
+    pub points: Vec<Datapoint>,
+    /// ROC of the datapoints' mean scores.
+    pub roc: Roc,
+    /// The model's own threshold (chosen at training).
+    pub model_threshold: f64,
+    sample_rate: f64,
+    window_s: f64,
+    several: bool,
+}
+
+/// Loads the model, scores every recording of `a.days` through the pipeline, and
+/// builds the datapoints.
+///
+/// # Errors
+/// A bad model folder or dataset, a recording the model does not fit, or datapoints of
+/// only one class.
+pub fn evaluate(a: &Args) -> Result<Evaluation> {
     let threads = util::threads(a.threads)?;
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let recs = data::recordings(&a.data, &a.days.0)?;
     let scored = score_all(&model, &recs, threads, a.no_progress)?;
     let fs = model.front_end().sample_rate;
-    let mut ecfg = EvalConfig {
+    let ecfg = EvalConfig {
         detector: model.detector().detector.clone(),
         sample_rate_hz: fs,
         ..EvalConfig::default()
     };
-    let trials: Vec<&TrialScores> = scored.iter().map(|s| &s.trial).collect();
-    let points = lsw_detect::datapoints(trials.iter().copied(), &ecfg)?;
+    let points = lsw_detect::datapoints(scored.iter().map(|s| &s.trial), &ecfg)?;
     let n_pos = points.iter().filter(|p| p.positive).count();
     if n_pos == 0 || n_pos == points.len() {
         bail!(
@@ -201,78 +220,107 @@ pub fn run(a: Args) -> Result<()> {
     let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
     let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
     let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
-    let (threshold, source) = match (a.threshold, a.knee) {
-        (Some(t), _) => (t, "given"),
-        (None, true) => (roc.knee()?.threshold.clamp(0.0, 1.0), "knee"),
-        (None, false) => (ecfg.detector.threshold, "model"),
-    };
-    ecfg.detector.threshold = threshold;
-    let window_s = ecfg.detector.window_s;
-    let rows = window_rows(&scored, &points, window_s);
-    let (mut tp, mut fn_, mut tn, mut fp) = (0u64, 0u64, 0u64, 0u64);
-    let (mut sp, mut sn, mut mp, mut mn) = (0u64, 0u64, 0u64, 0u64);
-    let mut per_object: BTreeMap<String, (u64, u64)> = BTreeMap::new();
-    for p in &points {
-        let hit = p.score >= threshold;
-        let rec = &scored[p.trial].rec;
-        if p.positive {
-            if hit {
-                tp += 1;
-            } else {
-                fn_ += 1;
-            }
-            let (h, n) = if rec.moving_object() {
-                (&mut mp, &mut mn)
-            } else {
-                (&mut sp, &mut sn)
-            };
-            *n += 1;
-            *h += u64::from(hit);
-            let e = per_object
-                .entry(rec.meta.object.clone().unwrap_or_default())
-                .or_default();
-            e.0 += u64::from(hit);
-            e.1 += 1;
-        } else if hit {
-            fp += 1;
-        } else {
-            tn += 1;
-        }
+    Ok(Evaluation {
+        scored,
+        points,
+        roc,
+        model_threshold: ecfg.detector.threshold,
+        sample_rate: fs,
+        window_s: ecfg.detector.window_s,
+        several: a.data.len() > 1,
+    })
+}
+
+impl Evaluation {
+    /// The knee of the datapoint ROC (the paper's threshold choice), in `[0, 1]`.
+    ///
+    /// # Errors
+    /// An empty curve (impossible after [`evaluate`]).
+    pub fn knee(&self) -> Result<f64> {
+        Ok(self.roc.knee()?.threshold.clamp(0.0, 1.0))
     }
-    let w_correct = rows.iter().filter(|r| (r.score >= 0.5) == r.label).count() as u64;
-    let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
-    let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
-    let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
-    let objects: serde_json::Map<String, serde_json::Value> = per_object
-        .iter()
-        .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
-        .collect();
-    let report = json!({
-        "tpr_static": rate(sp, sn),
-        "tpr_moving": rate(mp, mn),
-        "tnr": rate(tn, tn + fp),
-        "accuracy": rate(tp + tn, points.len() as u64),
-        "window_accuracy": rate(w_correct, rows.len() as u64),
-        "auc": roc.auc(),
-        "window_auc": window_roc.auc(),
-        "threshold": threshold,
-        "threshold_source": source,
-        "per_object": objects,
-        "confusion": {"tp": tp, "fn": fn_, "tn": tn, "fp": fp},
-        "n_positive": tp + fn_,
-        "n_negative": tn + fp,
-    });
-    let several = a.data.len() > 1;
-    if let Some(p) = &a.windows_out {
-        util::ensure_parent(p)?;
-        util::write_atomic(p, |w| {
+
+    fn rows(&self) -> Vec<WindowRow> {
+        window_rows(&self.scored, &self.points, self.window_s)
+    }
+
+    /// The JSON report at `threshold` (see the module docs), `source` naming where the
+    /// threshold came from.
+    ///
+    /// # Errors
+    /// A window ROC that cannot be built (one class only).
+    pub fn report(&self, threshold: f64, source: &str) -> Result<serde_json::Value> {
+        let rows = self.rows();
+        let (mut tp, mut fn_, mut tn, mut fp) = (0u64, 0u64, 0u64, 0u64);
+        let (mut sp, mut sn, mut mp, mut mn) = (0u64, 0u64, 0u64, 0u64);
+        let mut per_object: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+        for p in &self.points {
+            let hit = p.score >= threshold;
+            let rec = &self.scored[p.trial].rec;
+            if p.positive {
+                if hit {
+                    tp += 1;
+                } else {
+                    fn_ += 1;
+                }
+                let (h, n) = if rec.moving_object() {
+                    (&mut mp, &mut mn)
+                } else {
+                    (&mut sp, &mut sn)
+                };
+                *n += 1;
+                *h += u64::from(hit);
+                let e = per_object
+                    .entry(rec.meta.object.clone().unwrap_or_default())
+                    .or_default();
+                e.0 += u64::from(hit);
+                e.1 += 1;
+            } else if hit {
+                fp += 1;
+            } else {
+                tn += 1;
+            }
+        }
+        let w_correct = rows.iter().filter(|r| (r.score >= 0.5) == r.label).count() as u64;
+        let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
+        let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
+        let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
+        let objects: serde_json::Map<String, serde_json::Value> = per_object
+            .iter()
+            .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
+            .collect();
+        Ok(json!({
+            "tpr_static": rate(sp, sn),
+            "tpr_moving": rate(mp, mn),
+            "tnr": rate(tn, tn + fp),
+            "accuracy": rate(tp + tn, self.points.len() as u64),
+            "window_accuracy": rate(w_correct, rows.len() as u64),
+            "auc": self.roc.auc(),
+            "window_auc": window_roc.auc(),
+            "threshold": threshold,
+            "threshold_source": source,
+            "per_object": objects,
+            "confusion": {"tp": tp, "fn": fn_, "tn": tn, "fp": fp},
+            "n_positive": tp + fn_,
+            "n_negative": tn + fp,
+        }))
+    }
+
+    /// Writes the window CSV (see [`Args::windows_out`]).
+    ///
+    /// # Errors
+    /// I/O errors (nothing is left at `path` then).
+    pub fn write_windows(&self, path: &Path) -> Result<()> {
+        let rows = self.rows();
+        util::ensure_parent(path)?;
+        util::write_atomic(path, |w| {
             writeln!(w, "recording,object,label,time_s,score")?;
             for r in &rows {
-                let rec = &scored[r.recording].rec;
+                let rec = &self.scored[r.recording].rec;
                 writeln!(
                     w,
                     "{},{},{},{:.6},{}",
-                    rec.name(several),
+                    rec.name(self.several),
                     rec.meta.object.as_deref().unwrap_or(""),
                     u8::from(r.label),
                     r.time_s,
@@ -280,21 +328,27 @@ pub fn run(a: Args) -> Result<()> {
                 )?;
             }
             Ok(())
-        })?;
+        })
     }
-    if let Some(p) = &a.decisions_out {
-        util::ensure_parent(p)?;
-        util::write_atomic(p, |w| {
+
+    /// Writes the datapoint CSV at `threshold` (see [`Args::decisions_out`]).
+    ///
+    /// # Errors
+    /// I/O errors (nothing is left at `path` then).
+    pub fn write_decisions(&self, path: &Path, threshold: f64) -> Result<()> {
+        let fs = self.sample_rate;
+        util::ensure_parent(path)?;
+        util::write_atomic(path, |w| {
             writeln!(
                 w,
                 "recording,object,motion,label,start_s,end_s,mean_score,decision"
             )?;
-            for d in &points {
-                let rec = &scored[d.trial].rec;
+            for d in &self.points {
+                let rec = &self.scored[d.trial].rec;
                 writeln!(
                     w,
                     "{},{},{},{},{:.6},{:.6},{},{}",
-                    rec.name(several),
+                    rec.name(self.several),
                     rec.meta.object.as_deref().unwrap_or(""),
                     rec.motion(),
                     u8::from(d.positive),
@@ -305,53 +359,91 @@ pub fn run(a: Args) -> Result<()> {
                 )?;
             }
             Ok(())
-        })?;
+        })
+    }
+
+    /// Writes `roc.png` (datapoints) and `window_roc.png` (windows) into `dir`, the
+    /// knee marked.
+    ///
+    /// # Errors
+    /// I/O or drawing errors.
+    pub fn write_plots(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let rows = self.rows();
+        let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
+        let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
+        let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
+        for (name, roc) in [("roc.png", &self.roc), ("window_roc.png", &window_roc)] {
+            let marks = [roc.knee()?];
+            plot_atomic(&dir.join(name), |p| {
+                lsw_detect::plot::plot_roc(roc, &marks, p, lsw_detect::plot::PlotSize::default())
+                    .with_context(|| format!("plot {name}"))
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Prints the human-readable summary of a report.
+fn print_summary(report: &serde_json::Value) {
+    let pct = |v: &serde_json::Value| {
+        v.as_f64()
+            .map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x))
+    };
+    println!(
+        "threshold {:.4} ({}); {} positive / {} negative datapoints",
+        report["threshold"].as_f64().unwrap_or(f64::NAN),
+        report["threshold_source"].as_str().unwrap_or(""),
+        report["n_positive"],
+        report["n_negative"]
+    );
+    println!(
+        "TPR static {}  TPR moving {}  TNR {}  accuracy {}  AUC {:.4}",
+        pct(&report["tpr_static"]),
+        pct(&report["tpr_moving"]),
+        pct(&report["tnr"]),
+        pct(&report["accuracy"]),
+        report["auc"].as_f64().unwrap_or(f64::NAN)
+    );
+    println!(
+        "windows: accuracy {}  AUC {:.4}",
+        pct(&report["window_accuracy"]),
+        report["window_auc"].as_f64().unwrap_or(f64::NAN)
+    );
+    if let Some(objects) = report["per_object"].as_object() {
+        for (k, v) in objects {
+            println!("  {k:<20} TPR {}  (n {})", pct(&v["tpr"]), v["n"]);
+        }
+    }
+}
+
+/// Runs `aurasense eval`.
+pub fn run(a: Args) -> Result<()> {
+    if let Some(t) = a.threshold {
+        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
+            bail!("--threshold {t}: must lie in [0, 1]");
+        }
+    }
+    let ev = evaluate(&a)?;
+    let (threshold, source) = match (a.threshold, a.knee) {
+        (Some(t), _) => (t, "given"),
+        (None, true) => (ev.knee()?, "knee"),
+        (None, false) => (ev.model_threshold, "model"),
+    };
+    let report = ev.report(threshold, source)?;
+    if let Some(p) = &a.windows_out {
+        ev.write_windows(p)?;
+    }
+    if let Some(p) = &a.decisions_out {
+        ev.write_decisions(p, threshold)?;
     }
     if let Some(dir) = &a.plots {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let marks = [roc.knee()?];
-        plot_atomic(&dir.join("roc.png"), |p| {
-            lsw_detect::plot::plot_roc(&roc, &marks, p, lsw_detect::plot::PlotSize::default())
-                .context("ROC plot")
-        })?;
-        plot_atomic(&dir.join("window_roc.png"), |p| {
-            lsw_detect::plot::plot_roc(
-                &window_roc,
-                &[window_roc.knee()?],
-                p,
-                lsw_detect::plot::PlotSize::default(),
-            )
-            .context("window ROC plot")
-        })?;
+        ev.write_plots(dir)?;
     }
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        let pct = |v: &serde_json::Value| {
-            v.as_f64()
-                .map_or("-".to_string(), |x| format!("{:.1} %", 100.0 * x))
-        };
-        println!(
-            "threshold {threshold:.4} ({source}); {} positive / {} negative datapoints",
-            tp + fn_,
-            tn + fp
-        );
-        println!(
-            "TPR static {}  TPR moving {}  TNR {}  accuracy {}  AUC {:.4}",
-            pct(&report["tpr_static"]),
-            pct(&report["tpr_moving"]),
-            pct(&report["tnr"]),
-            pct(&report["accuracy"]),
-            roc.auc()
-        );
-        println!(
-            "windows: accuracy {}  AUC {:.4}",
-            pct(&report["window_accuracy"]),
-            window_roc.auc()
-        );
-        for (k, (h, n)) in &per_object {
-            println!("  {k:<16} TPR {}  ({h}/{n})", pct(&rate(*h, *n)));
-        }
+        print_summary(&report);
     }
     Ok(())
 }

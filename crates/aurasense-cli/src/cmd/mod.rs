@@ -9,3 +9,4 @@ pub mod run;
 pub mod score;
 pub mod simulate;
 pub mod train;
+mod wav_common;

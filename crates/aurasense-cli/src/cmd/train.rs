@@ -58,8 +58,9 @@ pub struct Args {
     /// Seed of initialisation, sampling and the validation split.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Input channels, comma-separated, of: envelope, phase, context, context_phase.
-    /// The default is the configuration that does best on the held-out day.
+    /// Input channels, comma-separated, of: envelope, phase, context, context_phase,
+    /// real, imag (the parts of the analytic signal itself, always z-scored). The
+    /// default is the configuration that does best on the held-out day.
     #[arg(long, default_value = "envelope,phase,context,context_phase")]
     pub features: String,
     /// Normalisation over the 0.3 s context: `carrier` (carrier-relative, detrended;
@@ -131,8 +132,10 @@ pub fn parse_features(s: &str) -> Result<Vec<Feature>> {
             "phase" => Ok(Feature::PhaseDeviation),
             "context" => Ok(Feature::ContextEnvelope),
             "context_phase" => Ok(Feature::ContextPhase),
+            "real" => Ok(Feature::AnalyticReal),
+            "imag" => Ok(Feature::AnalyticImag),
             other => bail!(
-                "--features: unknown feature {other:?} (envelope, phase, context, context_phase)"
+                "--features: unknown feature {other:?} (envelope, phase, context, context_phase, real, imag)"
             ),
         })
         .collect()

@@ -1,0 +1,296 @@
+//! Pieces the study examples (`quickstart`, `field_study`) share: the paper's tables,
+//! printing ours beside them, the CLI call with its echo, and score-trace plots.
+//!
+//! Each example includes this file with `mod study;`.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use aurasense_cli::cmd::eval::{self, Evaluation};
+use aurasense_cli::{run_args, Cli, Command};
+use clap::Parser as _;
+
+/// The paper's Table I: TPR for static objects, TPR for moving objects, TNR (%).
+pub const PAPER_TABLE_I: [f64; 3] = [100.0, 95.3, 99.1];
+
+/// The paper's Table II: per-object TPR (%), CNN at threshold 0.717.
+pub const PAPER_TABLE_II: [(&str, f64); 24] = [
+    ("book end", 93.8),
+    ("keyboard box", 95.8),
+    ("transformer", 91.7),
+    ("notebook", 91.7),
+    ("PVC pipe", 97.9),
+    ("steel pipe", 95.8),
+    ("plastic box", 93.8),
+    ("sound absorber", 97.9),
+    ("aluminium box", 97.9),
+    ("acid battery", 93.8),
+    ("stick", 93.8),
+    ("human hand", 97.9),
+    ("cellphone", 93.8),
+    ("cardboard box", 97.9),
+    ("paper towels", 97.9),
+    ("rope bundle", 93.8),
+    ("painted pipe", 91.7),
+    ("foil duct", 100.0),
+    ("aluminium pipe", 95.8),
+    ("aluminium plate", 93.8),
+    ("headphones", 100.0),
+    ("box with contents", 100.0),
+    ("ventilation duct", 97.9),
+    ("wooden statue", 91.7),
+];
+
+/// The simulator's name of a Table II object: `"PVC pipe"` → `"pvc-pipe"`.
+pub fn sim_name(paper: &str) -> String {
+    paper.to_lowercase().replace(' ', "-")
+}
+
+/// `aurasense ARGS...`, echoed to stderr first.
+///
+/// # Errors
+/// The subcommand's.
+pub fn aurasense(args: &[String]) -> Result<()> {
+    eprintln!("$ aurasense {}", args.join(" "));
+    run_args(std::iter::once("aurasense".to_string()).chain(args.iter().cloned()))
+}
+
+/// A path as an argument.
+pub fn s(p: &Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+pub fn pct(v: &serde_json::Value) -> String {
+    v.as_f64()
+        .map_or("-".into(), |x| format!("{:.1}", 100.0 * x))
+}
+
+pub fn tables(ev: &Evaluation) -> Result<serde_json::Value> {
+    let at = [
+        ("day-1 threshold", ev.model_threshold, "model"),
+        ("day-2 knee", ev.knee()?, "knee"),
+        ("paper 0.717", lsw_detect::PAPER_THRESHOLD, "given"),
+    ];
+    let reports: Vec<serde_json::Value> = at
+        .iter()
+        .map(|(_, t, src)| ev.report(*t, src))
+        .collect::<Result<_>>()?;
+    println!("\nTable I: held-out day 2, 0.3 s datapoints (TPR/TNR in %)\n");
+    print!("| | paper |");
+    for (name, t, _) in &at {
+        print!(" {name} ({t:.3}) |");
+    }
+    println!("\n| --- | --- |{}", " --- |".repeat(at.len()));
+    for (k, (label, key)) in [
+        ("TPR, static objects", "tpr_static"),
+        ("TPR, moving objects", "tpr_moving"),
+        ("TNR", "tnr"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        print!("| {label} | {:.1} |", PAPER_TABLE_I[k]);
+        for r in &reports {
+            print!(" {} |", pct(&r[*key]));
+        }
+        println!();
+    }
+    let r0 = &reports[0];
+    println!(
+        "\n{} positive / {} negative datapoints; datapoint ROC AUC {:.4}, window AUC {:.4}, window accuracy {} %",
+        r0["n_positive"],
+        r0["n_negative"],
+        r0["auc"].as_f64().unwrap_or(f64::NAN),
+        r0["window_auc"].as_f64().unwrap_or(f64::NAN),
+        pct(&r0["window_accuracy"])
+    );
+    println!("\nTable II: TPR per object (%), held-out day 2\n");
+    print!("| object | paper (0.717) | n |");
+    for (name, _, _) in &at {
+        print!(" {name} |");
+    }
+    println!("\n| --- | --- | --- |{}", " --- |".repeat(at.len()));
+    for (object, paper) in PAPER_TABLE_II {
+        let key = sim_name(object);
+        let n = &r0["per_object"][key.as_str()]["n"];
+        print!("| {object} | {paper:.1} | {n} |");
+        for r in &reports {
+            print!(" {} |", pct(&r["per_object"][key.as_str()]["tpr"]));
+        }
+        println!();
+    }
+    Ok(serde_json::json!({
+        "model_threshold": reports[0],
+        "knee": reports[1],
+        "paper_threshold": reports[2],
+    }))
+}
+
+/// Score traces of the first approach and the first obstacle-free recording.
+pub fn traces(ev: &Evaluation, dir: &Path) -> Result<()> {
+    let det = lsw_detect::DetectorConfig {
+        threshold: ev.model_threshold,
+        ..lsw_detect::DetectorConfig::default()
+    };
+    for positive in [true, false] {
+        let Some(sc) = ev
+            .scored
+            .iter()
+            .find(|x| x.trial.trial.impact_time_s.is_some() == positive)
+        else {
+            continue;
+        };
+        let t = &sc.trial;
+        let (mut decisions, mut events) = lsw_detect::run_mean_detector(&det, &t.scores)?;
+        // the detector counts from window 0; the pipeline's window 0 starts at start_s
+        for d in &mut decisions {
+            d.time_s += t.start_s;
+        }
+        for e in &mut events {
+            e.time_s += t.start_s;
+        }
+        let samples = aurasense_cli::data::load(&sc.rec)?;
+        let env =
+            lsw_dsp::envelope::extract(&samples, &lsw_dsp::envelope::EnvelopeConfig::default())?;
+        let title = format!(
+            "{} ({})",
+            t.trial.id,
+            t.trial.object.as_deref().unwrap_or("no obstacle")
+        );
+        let trace = lsw_detect::plot::Trace {
+            title: &title,
+            scores: &t.scores,
+            start_s: t.start_s,
+            window_s: det.window_s,
+            decisions: &decisions,
+            events: &events,
+            threshold: det.threshold,
+            envelope: Some((&env.envelope, f64::from(sc.rec.meta.sample_rate))),
+            impact_s: t.trial.impact_time_s,
+        };
+        let name = if positive {
+            "trace_approach.png"
+        } else {
+            "trace_negative.png"
+        };
+        lsw_detect::plot::plot_trace(
+            &trace,
+            &dir.join(name),
+            lsw_detect::plot::PlotSize::default(),
+        )?;
+    }
+    Ok(())
+}
+
+/// What the quickstart runs.
+pub struct QuickstartOpts {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Seed of simulation and training.
+    pub seed: u64,
+    /// Trials per object and day of `field-moving-arm`.
+    pub trials: u32,
+    /// Trials per day of `field-moving-arm-static-object`.
+    pub static_trials: u32,
+    /// Shrink everything to check the steps run.
+    pub tiny: bool,
+}
+
+/// Runs the quickstart (see `examples/quickstart.rs`) into `o.out` and returns its
+/// summary: the evaluation reports at the three thresholds.
+///
+/// # Errors
+/// Any step's error.
+pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
+    let t0 = std::time::Instant::now();
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create {}", o.out.display()))?;
+    let moving = o.out.join("data-moving");
+    let stat = o.out.join("data-static");
+    let model = o.out.join("model");
+    let plots = o.out.join("plots");
+    let seed = o.seed.to_string();
+    let (trials, static_trials) = if o.tiny {
+        (1, 2)
+    } else {
+        (o.trials, o.static_trials)
+    };
+    for (scenario, dir, k) in [
+        ("field-moving-arm", &moving, trials),
+        ("field-moving-arm-static-object", &stat, static_trials),
+    ] {
+        aurasense(&[
+            "simulate".into(),
+            "--scenario".into(),
+            scenario.into(),
+            "--seed".into(),
+            seed.clone(),
+            "--out".into(),
+            s(dir),
+            "--trials".into(),
+            k.to_string(),
+        ])?;
+    }
+    let mut train: Vec<String> = vec![
+        "train".into(),
+        "--data".into(),
+        s(&moving),
+        "--data".into(),
+        s(&stat),
+        "--out".into(),
+        s(&model),
+        "--seed".into(),
+        seed.clone(),
+    ];
+    if o.tiny {
+        for a in [
+            "--channels",
+            "4",
+            "--layers",
+            "3",
+            "--steps",
+            "3",
+            "--epochs",
+            "1",
+            "--batch",
+            "4",
+        ] {
+            train.push(a.into());
+        }
+    }
+    aurasense(&train)?;
+    let cli = Cli::try_parse_from([
+        "aurasense",
+        "eval",
+        "--data",
+        &s(&moving),
+        "--data",
+        &s(&stat),
+        "--model",
+        &s(&model),
+    ])?;
+    let Command::Eval(args) = cli.command else {
+        bail!("not an eval command line");
+    };
+    eprintln!(
+        "$ aurasense eval --data {} --data {} --model {}",
+        s(&moving),
+        s(&stat),
+        s(&model)
+    );
+    let ev = eval::evaluate(&args)?;
+    let summary = tables(&ev)?;
+    ev.write_plots(&plots)?;
+    traces(&ev, &plots)?;
+    let path = o.out.join("quickstart.json");
+    aurasense_cli::util::write_string_atomic(&path, &serde_json::to_string_pretty(&summary)?)?;
+    println!(
+        "\nplots in {}, figures in {}; {:.0} s in all",
+        plots.display(),
+        path.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(summary)
+}
