@@ -2,7 +2,8 @@
 
 Offline check only (not used by the library or its tests). Write a dump first:
 
-    cargo run --release -p lsw-nn --example sim_eval -- --only moving --moving-trials 60 --dump /tmp/mas60
+    git checkout fef72a3 && cargo run --release -p lsw-nn --example sim_eval -- --only moving --moving-trials 60 --dump /tmp/mas60
+    (the sim_eval example was removed after that commit)
     python3 crates/lsw-nn/scripts/sim_context_separability.py /tmp/mas60
 
 For every 960-sample window (positives: inside [impact - 0.5 s, impact - 0.2 s];
