@@ -18,6 +18,7 @@
 //! | `four-channel-reversed` | the same | train day 2, test day 1 (the paper's second split for Table II) |
 //! | `paper-inputs` | envelope and phase, z-scored over 0.3 s (the paper's first reading) | day 1 → day 2 |
 //! | `analytic-parts` | Re z and Im z, z-scored over 0.3 s (the paper's second reading) | day 1 → day 2 |
+//! | `four-channel-long` | as `four-channel`, up to 80 epochs, patience 10, cosine decay to 5 % | day 1 → day 2 |
 //!
 //! Each run's Table I and Table II are printed at the threshold the model chose on its
 //! training day, at the knee of the test day's ROC, and at the paper's 0.717. They are
@@ -75,13 +76,19 @@ fn parse() -> Result<Option<Opts>> {
 }
 
 /// The runs: name, extra `train` flags, training day, test day.
-const RUNS: [(&str, &[&str], &str, &str); 4] = [
+const RUNS: [(&str, &[&str], &str, &str); 5] = [
     ("four-channel", &[], "1", "2"),
     ("four-channel-reversed", &[], "2", "1"),
     ("paper-inputs", &["--paper-inputs"], "1", "2"),
     (
         "analytic-parts",
         &["--features", "real,imag", "--norm", "zscore"],
+        "1",
+        "2",
+    ),
+    (
+        "four-channel-long",
+        &["--epochs", "80", "--patience", "10", "--cosine", "0.05"],
         "1",
         "2",
     ),
@@ -164,7 +171,7 @@ fn run(o: Opts) -> Result<()> {
         let t1 = Instant::now();
         let ev = eval::evaluate(&args)?;
         let eval_s = t1.elapsed().as_secs_f64();
-        let mut summary = tables(&ev)?;
+        let mut summary = tables(&ev, train_day, test_day)?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())

@@ -67,17 +67,25 @@ pub fn pct(v: &serde_json::Value) -> String {
         .map_or("-".into(), |x| format!("{:.1}", 100.0 * x))
 }
 
-pub fn tables(ev: &Evaluation) -> Result<serde_json::Value> {
+/// Prints Table I and Table II of `ev` (trained on `train_day`, tested on `test_day`)
+/// at the model's threshold, the test day's knee and 0.717, and returns the three
+/// reports.
+///
+/// # Errors
+/// As [`Evaluation::report`].
+pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_json::Value> {
+    let own = format!("day-{train_day} threshold");
+    let knee = format!("day-{test_day} knee");
     let at = [
-        ("day-1 threshold", ev.model_threshold, "model"),
-        ("day-2 knee", ev.knee()?, "knee"),
+        (own.as_str(), ev.model_threshold, "model"),
+        (knee.as_str(), ev.knee()?, "knee"),
         ("paper 0.717", lsw_detect::PAPER_THRESHOLD, "given"),
     ];
     let reports: Vec<serde_json::Value> = at
         .iter()
         .map(|(_, t, src)| ev.report(*t, src))
         .collect::<Result<_>>()?;
-    println!("\nTable I: held-out day 2, 0.3 s datapoints (TPR/TNR in %)\n");
+    println!("\nTable I: held-out day {test_day}, 0.3 s datapoints (TPR/TNR in %)\n");
     print!("| | paper |");
     for (name, t, _) in &at {
         print!(" {name} ({t:.3}) |");
@@ -106,7 +114,7 @@ pub fn tables(ev: &Evaluation) -> Result<serde_json::Value> {
         r0["window_auc"].as_f64().unwrap_or(f64::NAN),
         pct(&r0["window_accuracy"])
     );
-    println!("\nTable II: TPR per object (%), held-out day 2\n");
+    println!("\nTable II: TPR per object (%), held-out day {test_day}\n");
     print!("| object | paper (0.717) | n |");
     for (name, _, _) in &at {
         print!(" {name} |");
@@ -152,8 +160,14 @@ pub fn traces(ev: &Evaluation, dir: &Path) -> Result<()> {
             e.time_s += t.start_s;
         }
         let samples = aurasense_cli::data::load(&sc.rec)?;
-        let env =
-            lsw_dsp::envelope::extract(&samples, &lsw_dsp::envelope::EnvelopeConfig::default())?;
+        let env = lsw_dsp::envelope::extract(
+            &samples,
+            &lsw_dsp::envelope::EnvelopeConfig {
+                // the streaming analytic signal (the paper's per-block one has block edges)
+                mode: lsw_dsp::envelope::AnalyticMode::Stream,
+                ..lsw_dsp::envelope::EnvelopeConfig::default()
+            },
+        )?;
         let title = format!(
             "{} ({})",
             t.trial.id,
@@ -281,7 +295,7 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
         s(&model)
     );
     let ev = eval::evaluate(&args)?;
-    let summary = tables(&ev)?;
+    let summary = tables(&ev, "1", "2")?;
     ev.write_plots(&plots)?;
     traces(&ev, &plots)?;
     let path = o.out.join("quickstart.json");
