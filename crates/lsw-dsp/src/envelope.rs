@@ -42,12 +42,12 @@ const CHUNK: usize = 1024;
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum AnalyticMode {
     /// The paper's: FFT Hilbert on each block of `len` samples on its own
-    /// ([`BlockAnalytic`]); latency `len − 1`.
+    /// ([`BlockAnalytic`](crate::analytic::BlockAnalytic)); latency `len − 1`.
     Block {
         /// Block length in samples (the paper: 300).
         len: usize,
     },
-    /// Streaming FIR Hilbert transformer without block edges ([`StreamingAnalytic`],
+    /// Streaming FIR Hilbert transformer without block edges ([`StreamingAnalytic`](crate::analytic::StreamingAnalytic),
     /// default design); latency 32 samples.
     Stream,
 }

@@ -56,7 +56,9 @@ pub use heartbeat::{
     MonitorConfig, MonitorCounters, MonitorStatus, UdpHeartbeat,
 };
 pub use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
-pub use model::{DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, REPORT_FILE};
+pub use model::{
+    DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, DETECTOR_FORMAT_VERSION, REPORT_FILE,
+};
 pub use pipeline::{
     Pipeline, PipelineConfig, PipelineStats, DEFAULT_BLOCK_LEN, MAX_BATCH, MAX_BLOCK_LEN,
 };
