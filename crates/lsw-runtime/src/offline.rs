@@ -51,13 +51,30 @@ pub fn run_recorder<R: Recorder>(
     model: &Model,
     config: &PipelineConfig,
 ) -> Result<RecordingRun> {
+    run_recorder_with_progress(recorder, model, config, &mut |_| {})
+}
+
+/// As [`run_recorder`], calling `progress` with the samples processed so far after
+/// every block (for a progress bar; it is not called on the real-time path).
+///
+/// # Errors
+/// As [`run_recorder`].
+pub fn run_recorder_with_progress<R: Recorder>(
+    recorder: R,
+    model: &Model,
+    config: &PipelineConfig,
+    progress: &mut dyn FnMut(u64),
+) -> Result<RecordingRun> {
     let mut p = Pipeline::new(recorder, model, config, NullSink)?;
     let (mut windows, mut decisions, mut events) = (Vec::new(), Vec::new(), Vec::new());
-    let stats = p.run(&mut |o| match o {
+    let mut collect = |o: Output<'_>| match o {
         Output::Window(w) => windows.push(*w),
         Output::Decision(d) => decisions.push(*d),
         Output::Event(e) => events.push(*e),
-    })?;
+    };
+    while p.step(&mut collect)?.is_some() {
+        progress(p.stats().samples);
+    }
     Ok(RecordingRun {
         windows,
         decisions,
@@ -65,7 +82,7 @@ pub fn run_recorder<R: Recorder>(
         first_window_start: p.first_window_start(),
         window_len: p.window_len(),
         sample_rate: p.sample_rate(),
-        stats,
+        stats: p.stats(),
     })
 }
 
@@ -98,10 +115,24 @@ pub fn run_samples(
 /// [`RuntimeError::SampleRateMismatch`] for another rate than the model's, and as
 /// [`run_recorder`].
 pub fn run_wav(path: &Path, model: &Model, config: &PipelineConfig) -> Result<RecordingRun> {
+    run_wav_with_progress(path, model, config, &mut |_, _| {})
+}
+
+/// As [`run_wav`], calling `progress(done, total)` in samples after every block.
+///
+/// # Errors
+/// As [`run_wav`].
+pub fn run_wav_with_progress(
+    path: &Path,
+    model: &Model,
+    config: &PipelineConfig,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<RecordingRun> {
     let rec = WavRecorder::open(path, None).map_err(|e| RuntimeError::Recorder {
         kind: lsw_hw::Error::kind(&e),
         message: e.to_string(),
     })?;
     model.check_signal(f64::from(rec.sample_rate()), None)?;
-    run_recorder(rec, model, config)
+    let total = rec.len();
+    run_recorder_with_progress(rec, model, config, &mut |done| progress(done, total))
 }

@@ -24,6 +24,9 @@ pub struct Args {
     /// CPU threads of the CNN (all cores by default).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
 }
 
 /// Runs `aurasense detect`.
@@ -42,19 +45,27 @@ pub fn run(a: Args) -> Result<()> {
         block_len: 32 * model.cnn().config().window,
         ..PipelineConfig::default()
     };
+    let bar = util::progress(rec.len(), "detecting", a.no_progress);
     let mut p = Pipeline::new(rec, &model, &cfg, NullSink)
         .with_context(|| format!("cannot run {}", a.recording.display()))?;
     let mut out = JsonLines::new(std::io::stdout().lock());
     let mut write_err = None;
-    let stats = p
-        .run(&mut |o| {
-            if let Output::Event(e) = o {
-                if let Err(err) = out.write(e) {
-                    write_err.get_or_insert(err);
-                }
+    let mut on_output = |o: Output<'_>| {
+        if let Output::Event(e) = o {
+            if let Err(err) = out.write(e) {
+                write_err.get_or_insert(err);
             }
-        })
-        .with_context(|| format!("cannot process {}", a.recording.display()))?;
+        }
+    };
+    while p
+        .step(&mut on_output)
+        .with_context(|| format!("cannot process {}", a.recording.display()))?
+        .is_some()
+    {
+        bar.set_position(p.stats().samples);
+    }
+    bar.finish_and_clear();
+    let stats = p.stats();
     if let Some(e) = write_err {
         return Err(e.into());
     }

@@ -24,6 +24,9 @@ pub struct Args {
     /// CPU threads of the CNN (all cores by default).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
 }
 
 /// Runs `aurasense score`.
@@ -34,8 +37,13 @@ pub fn run(a: Args) -> Result<()> {
         block_len: 32 * model.cnn().config().window,
         ..PipelineConfig::default()
     };
-    let run = offline::run_wav(&a.recording, &model, &cfg)
-        .with_context(|| format!("cannot score {}", a.recording.display()))?;
+    let bar = util::progress(0, "scoring", a.no_progress);
+    let run = offline::run_wav_with_progress(&a.recording, &model, &cfg, &mut |done, total| {
+        bar.set_length(total);
+        bar.set_position(done);
+    })
+    .with_context(|| format!("cannot score {}", a.recording.display()))?;
+    bar.finish_and_clear();
     util::ensure_parent(&a.out)?;
     util::write_atomic(&a.out, |w| {
         writeln!(w, "time_s,probability")?;
