@@ -155,7 +155,7 @@ impl BlockAnalytic {
             .map_err(fft_error)?;
         let half = n.div_ceil(2); // bins 1..half get weight 2
         for (k, c) in self.work_c.iter_mut().enumerate() {
-            *c = if k == 0 || (n % 2 == 0 && k == n / 2) {
+            *c = if k == 0 || (n.is_multiple_of(2) && k == n / 2) {
                 self.spectrum[k]
             } else if k < half {
                 self.spectrum[k] * 2.0

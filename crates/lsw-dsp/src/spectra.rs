@@ -293,7 +293,7 @@ impl Welch {
 
     fn one_sided(&self, k: usize) -> f64 {
         let n = self.config.segment_len;
-        if k == 0 || (n % 2 == 0 && k == n / 2) {
+        if k == 0 || (n.is_multiple_of(2) && k == n / 2) {
             self.scale
         } else {
             2.0 * self.scale

@@ -26,7 +26,7 @@ fn naive_analytic(x: &[f32]) -> Vec<(f64, f64)> {
         })
         .collect();
     let weight = |k: usize| {
-        if k == 0 || (n % 2 == 0 && k == n / 2) {
+        if k == 0 || (n.is_multiple_of(2) && k == n / 2) {
             1.0
         } else if k < n.div_ceil(2) {
             2.0

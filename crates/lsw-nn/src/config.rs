@@ -343,7 +343,8 @@ impl CnnConfig {
                 format!("must be >= window ({})", self.window),
             ));
         }
-        if self.features.iter().any(|f| f.is_context()) && self.context % self.window != 0 {
+        if self.features.iter().any(|f| f.is_context()) && !self.context.is_multiple_of(self.window)
+        {
             return Err(NnError::invalid(
                 "context",
                 self.context as f64,

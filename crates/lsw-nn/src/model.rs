@@ -403,7 +403,7 @@ impl CnnModel {
     /// of [`CnnModel::window_len`]; candle errors.
     pub fn windows_tensor(&self, windows: &[f32]) -> Result<Tensor> {
         let wl = self.window_len();
-        if windows.is_empty() || windows.len() % wl != 0 {
+        if windows.is_empty() || !windows.len().is_multiple_of(wl) {
             return Err(NnError::LengthMismatch {
                 name: "windows",
                 expected: wl * (windows.len() / wl).max(1),

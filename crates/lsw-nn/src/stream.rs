@@ -144,7 +144,7 @@ impl StreamScorer {
                 }
                 self.pos = (self.pos + 1) % context as usize;
                 self.seen += 1;
-                if self.seen >= context && (self.seen - context) % window == 0 {
+                if self.seen >= context && (self.seen - context).is_multiple_of(window) {
                     self.stage();
                     if self.staged == self.max_batch {
                         written += self.flush(&mut probs[written..])?;
