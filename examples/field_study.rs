@@ -32,9 +32,6 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use aurasense_cli::cmd::eval;
-use aurasense_cli::{Cli, Command};
-use clap::Parser as _;
 use study::{aurasense, s, tables};
 
 struct Opts {
@@ -152,24 +149,8 @@ fn run(o: Opts) -> Result<()> {
             aurasense(&args)?;
         }
         let train_s = t0.elapsed().as_secs_f64();
-        let cli = Cli::try_parse_from([
-            "aurasense",
-            "eval",
-            "--data",
-            &s(&moving),
-            "--data",
-            &s(&stat),
-            "--model",
-            &s(&model),
-            "--days",
-            test_day,
-            "--no-progress",
-        ])?;
-        let Command::Eval(args) = cli.command else {
-            bail!("not an eval command line");
-        };
         let t1 = Instant::now();
-        let ev = eval::evaluate(&args)?;
+        let ev = study::evaluate(&[&moving, &stat], &model, test_day, true)?;
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
@@ -202,11 +183,5 @@ fn main() -> ExitCode {
         Some(o) => run(o),
         None => Ok(()),
     });
-    match res {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {}", aurasense_cli::util::one_line(&e));
-            ExitCode::FAILURE
-        }
-    }
+    study::exit_code(res)
 }

@@ -67,11 +67,5 @@ fn main() -> ExitCode {
         Some(o) => quickstart(&o).map(|_| ()),
         None => Ok(()),
     });
-    match res {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {}", aurasense_cli::util::one_line(&e));
-            ExitCode::FAILURE
-        }
-    }
+    study::exit_code(res)
 }

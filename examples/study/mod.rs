@@ -48,6 +48,40 @@ pub fn sim_name(paper: &str) -> String {
     paper.to_lowercase().replace(' ', "-")
 }
 
+/// `aurasense eval --data D... --model MODEL --days DAYS` (with `--no-progress` when
+/// `quiet`), echoed, returning the evaluation itself (scored once, reported at any
+/// threshold).
+///
+/// # Errors
+/// The command line's or the evaluation's.
+pub fn evaluate(data: &[&Path], model: &Path, days: &str, quiet: bool) -> Result<Evaluation> {
+    let mut args: Vec<String> = vec!["eval".into()];
+    for d in data {
+        args.extend(["--data".into(), s(d)]);
+    }
+    args.extend(["--model".into(), s(model), "--days".into(), days.into()]);
+    if quiet {
+        args.push("--no-progress".into());
+    }
+    eprintln!("$ aurasense {}", args.join(" "));
+    let cli = Cli::try_parse_from(std::iter::once("aurasense".to_string()).chain(args))?;
+    let Command::Eval(a) = cli.command else {
+        bail!("not an eval command line");
+    };
+    eval::evaluate(&a)
+}
+
+/// The exit code of an example's `main`: success, or the error on one line.
+pub fn exit_code(res: Result<()>) -> std::process::ExitCode {
+    match res {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", aurasense_cli::util::one_line(&e));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// `aurasense ARGS...`, echoed to stderr first.
 ///
 /// # Errors
@@ -275,26 +309,7 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
         }
     }
     aurasense(&train)?;
-    let cli = Cli::try_parse_from([
-        "aurasense",
-        "eval",
-        "--data",
-        &s(&moving),
-        "--data",
-        &s(&stat),
-        "--model",
-        &s(&model),
-    ])?;
-    let Command::Eval(args) = cli.command else {
-        bail!("not an eval command line");
-    };
-    eprintln!(
-        "$ aurasense eval --data {} --data {} --model {}",
-        s(&moving),
-        s(&stat),
-        s(&model)
-    );
-    let ev = eval::evaluate(&args)?;
+    let ev = evaluate(&[&moving, &stat], &model, "2", false)?;
     let summary = tables(&ev, "1", "2")?;
     ev.write_plots(&plots)?;
     traces(&ev, &plots)?;

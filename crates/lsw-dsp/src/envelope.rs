@@ -94,12 +94,7 @@ impl Default for EnvelopeConfig {
 impl EnvelopeConfig {
     /// The band-pass configuration this implies.
     pub fn bandpass_config(&self) -> BandpassConfig {
-        BandpassConfig {
-            sample_rate: self.sample_rate,
-            center_hz: self.carrier_hz,
-            bandwidth_hz: self.bandwidth_hz,
-            order: self.order,
-        }
+        self.front_end_config().bandpass_config()
     }
 
     /// The equivalent front end: the same band-pass and analytic signal, with no latency

@@ -78,6 +78,7 @@ pub struct Scored {
 }
 
 /// One 0.01 s window of the evaluation.
+#[derive(Debug, Clone, Copy)]
 struct WindowRow {
     recording: usize,
     label: bool,
@@ -186,8 +187,11 @@ pub struct Evaluation {
     pub roc: Roc,
     /// The model's own threshold (chosen at training).
     pub model_threshold: f64,
+    /// The evaluation windows (see the module docs), computed once.
+    rows: Vec<WindowRow>,
+    /// ROC of their scores.
+    window_roc: Roc,
     sample_rate: f64,
-    window_s: f64,
     several: bool,
 }
 
@@ -220,13 +224,18 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
     let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
     let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
     let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
+    let rows = window_rows(&scored, &points, ecfg.detector.window_s);
+    let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
+    let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
+    let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
     Ok(Evaluation {
         scored,
         points,
         roc,
+        rows,
+        window_roc,
         model_threshold: ecfg.detector.threshold,
         sample_rate: fs,
-        window_s: ecfg.detector.window_s,
         several: a.data.len() > 1,
     })
 }
@@ -240,17 +249,13 @@ impl Evaluation {
         Ok(self.roc.knee()?.threshold.clamp(0.0, 1.0))
     }
 
-    fn rows(&self) -> Vec<WindowRow> {
-        window_rows(&self.scored, &self.points, self.window_s)
-    }
-
     /// The JSON report at `threshold` (see the module docs), `source` naming where the
     /// threshold came from.
     ///
     /// # Errors
-    /// A window ROC that cannot be built (one class only).
+    /// None today; kept fallible for reports that need more computation.
     pub fn report(&self, threshold: f64, source: &str) -> Result<serde_json::Value> {
-        let rows = self.rows();
+        let rows = &self.rows;
         let (mut tp, mut fn_, mut tn, mut fp) = (0u64, 0u64, 0u64, 0u64);
         let (mut sp, mut sn, mut mp, mut mn) = (0u64, 0u64, 0u64, 0u64);
         let mut per_object: BTreeMap<String, (u64, u64)> = BTreeMap::new();
@@ -282,9 +287,7 @@ impl Evaluation {
             }
         }
         let w_correct = rows.iter().filter(|r| (r.score >= 0.5) == r.label).count() as u64;
-        let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
-        let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
-        let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
+        let window_roc = &self.window_roc;
         let objects: serde_json::Map<String, serde_json::Value> = per_object
             .iter()
             .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
@@ -311,11 +314,11 @@ impl Evaluation {
     /// # Errors
     /// I/O errors (nothing is left at `path` then).
     pub fn write_windows(&self, path: &Path) -> Result<()> {
-        let rows = self.rows();
+        let rows = &self.rows;
         util::ensure_parent(path)?;
         util::write_atomic(path, |w| {
             writeln!(w, "recording,object,label,time_s,score")?;
-            for r in &rows {
+            for r in rows {
                 let rec = &self.scored[r.recording].rec;
                 writeln!(
                     w,
@@ -369,11 +372,7 @@ impl Evaluation {
     /// I/O or drawing errors.
     pub fn write_plots(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let rows = self.rows();
-        let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
-        let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
-        let window_roc = Roc::new(&w_scores, &w_labels, Intermediate::Keep)?;
-        for (name, roc) in [("roc.png", &self.roc), ("window_roc.png", &window_roc)] {
+        for (name, roc) in [("roc.png", &self.roc), ("window_roc.png", &self.window_roc)] {
             let marks = [roc.knee()?];
             plot_atomic(&dir.join(name), |p| {
                 lsw_detect::plot::plot_roc(roc, &marks, p, lsw_detect::plot::PlotSize::default())

@@ -253,10 +253,15 @@ pub fn signal_of(recs: &[Rec]) -> Result<(f64, f64)> {
 
 /// One recording as a labelled sequence of the front end's output (approaches cropped
 /// to the positive window and the context it needs).
-fn sequence(rec: &Rec, cfg: &CnnConfig, fe: &FrontEndConfig) -> Result<LabeledSequence> {
+/// `origin` is the front end's [`FrontEnd::origin_samples`].
+fn sequence(
+    rec: &Rec,
+    cfg: &CnnConfig,
+    fe: &FrontEndConfig,
+    origin: i64,
+) -> Result<LabeledSequence> {
     let x = data::load(rec)?;
     let z = FrontEnd::analytic(fe, &x).with_context(|| format!("{}: front end", rec.meta.id))?;
-    let origin = FrontEnd::new(fe)?.origin_samples();
     let fs = fe.sample_rate;
     match rec.meta.impact_time_s {
         Some(t) => {
@@ -351,7 +356,13 @@ pub fn run(a: Args) -> Result<()> {
     let (cfg, tcfg) = configs(&a, fs, carrier)?;
     let fe = cfg.front_end.clone().context("no front end")?;
     let bar = util::progress(recs.len() as u64, "front end", a.no_progress);
-    let seqs = data::par_map(&recs, threads, |r| sequence(r, &cfg, &fe), || bar.inc(1))?;
+    let origin = FrontEnd::new(&fe)?.origin_samples();
+    let seqs = data::par_map(
+        &recs,
+        threads,
+        |r| sequence(r, &cfg, &fe, origin),
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
     let n_pos = seqs.iter().filter(|s| s.class == Class::Positive).count();
     if n_pos == 0 || n_pos == seqs.len() {
