@@ -95,6 +95,12 @@ fn parse(args: impl Iterator<Item = String>) -> Result<Option<Args>> {
 }
 
 fn run(args: Args) -> Result<()> {
+    // writing over the recording would destroy it
+    aurasense_cli::util::check_not_input(
+        "OUT.csv",
+        args.output.as_ref(),
+        &[("IN.wav", args.input.as_ref())],
+    )?;
     let mut ex = EnvelopeExtractor::new(&args.config).context("invalid configuration")?;
     let x = lsw_hw::wav::read_mono(&args.input, Some(args.sample_rate))
         .with_context(|| format!("reading {}", args.input))?;
@@ -115,7 +121,12 @@ fn run(args: Args) -> Result<()> {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
     }
-    std::fs::write(&args.output, csv).with_context(|| format!("writing {}", args.output))?;
+    // atomically: a temporary sibling, renamed over OUT.csv only when complete
+    aurasense_cli::util::write_atomic(args.output.as_ref(), |w| {
+        w.write_all(csv.as_bytes())?;
+        Ok(())
+    })
+    .with_context(|| format!("writing {}", args.output))?;
     let tail = &env[latency.min(env.len())..];
     let (lo, hi) = tail
         .iter()

@@ -90,11 +90,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The fixed-rate control loop: one sensor block and one motion command per 10 ms.
     let period = Duration::from_millis(10);
     let (start, mut moving_ticks, mut ticks) = (Instant::now(), 0u64, 0u64);
-    while let Some(_block) = pipeline.step(&mut |out| {
-        if let Output::Event(e) = out {
-            println!("{:>7.2} s  {:?} ({})", e.time_s(), e.kind, e.reason);
-        }
-    })? {
+    while !pipeline
+        .step(&mut |out| {
+            if let Output::Event(e) = out {
+                println!("{:>7.2} s  {:?} ({})", e.time_s(), e.kind, e.reason);
+            }
+        })?
+        .is_end()
+    {
         ticks += 1;
         if MAY_MOVE.load(Ordering::SeqCst) {
             moving_ticks += 1; // robot.step_towards_goal()

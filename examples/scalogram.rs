@@ -136,6 +136,11 @@ fn run(a: Args) -> Result<()> {
     if !a.input.to_ascii_lowercase().ends_with(".wav") {
         bail!("{}: expected a .wav file", a.input);
     }
+    aurasense_cli::util::check_not_input(
+        "OUT.png",
+        a.output.as_ref(),
+        &[("IN.wav", a.input.as_ref())],
+    )?;
     let (samples, rate) = common::read_wav(&a.input)?;
     let fs = f64::from(rate);
     let env = common::carrier_envelope(&samples, rate, a.carrier_hz)?;
@@ -176,23 +181,27 @@ fn run(a: Args) -> Result<()> {
     if peak <= 0.0 {
         bail!("the envelope is constant: the scalogram is zero everywhere");
     }
-    let root = BitMapBackend::new(&a.output, (width as u32, height as u32)).into_drawing_area();
-    for px in 0..width {
-        let c0 = px * cols / width;
-        let c1 = ((px + 1) * cols / width).max(c0 + 1).min(cols);
-        for r in 0..rows {
-            let v = s.row(r)[c0..c1].iter().fold(0.0f32, |m, &v| m.max(v));
-            let db = 20.0 * (f64::from(v) / f64::from(peak)).max(1e-12).log10();
-            let c = colour(1.0 + db / a.range_db);
-            let y0 = (rows - 1 - r) * row_px; // low frequencies at the bottom
-            for dy in 0..row_px {
-                root.draw_pixel((px as i32, (y0 + dy) as i32), &c)
-                    .map_err(|e| anyhow::anyhow!("drawing: {e}"))?;
+    // atomically: drawn to a temporary sibling, renamed over OUT.png when complete
+    aurasense_cli::util::write_file_atomic(a.output.as_ref(), |tmp| {
+        let root = BitMapBackend::new(tmp, (width as u32, height as u32)).into_drawing_area();
+        for px in 0..width {
+            let c0 = px * cols / width;
+            let c1 = ((px + 1) * cols / width).max(c0 + 1).min(cols);
+            for r in 0..rows {
+                let v = s.row(r)[c0..c1].iter().fold(0.0f32, |m, &v| m.max(v));
+                let db = 20.0 * (f64::from(v) / f64::from(peak)).max(1e-12).log10();
+                let c = colour(1.0 + db / a.range_db);
+                let y0 = (rows - 1 - r) * row_px; // low frequencies at the bottom
+                for dy in 0..row_px {
+                    root.draw_pixel((px as i32, (y0 + dy) as i32), &c)
+                        .map_err(|e| anyhow::anyhow!("drawing: {e}"))?;
+                }
             }
         }
-    }
-    root.present()
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", a.output))?;
+        root.present()
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", a.output))?;
+        Ok(())
+    })?;
     let summary = json!({
         "input": a.input, "output": a.output, "sample_rate": rate,
         "samples": samples.len(), "decimate": factor, "envelope_rate": fs_env,

@@ -45,6 +45,9 @@ pub enum Command {
     Detect(cmd::detect::Args),
     /// Run the live pipeline on the simulator, a WAV file or a device.
     Run(cmd::run::Args),
+    /// Record the simulator, a WAV file or a device into a WAV file (safe to stop with
+    /// Ctrl-C).
+    Record(cmd::record::Args),
     /// Time the CNN forward pass on this machine.
     Bench(cmd::bench::Args),
 }
@@ -63,6 +66,7 @@ pub fn execute(command: Command) -> anyhow::Result<()> {
         Command::Score(a) => cmd::score::run(a),
         Command::Detect(a) => cmd::detect::run(a),
         Command::Run(a) => cmd::run::run(a),
+        Command::Record(a) => cmd::record::run(a),
         Command::Bench(a) => cmd::bench::run(a),
     }
 }

@@ -423,6 +423,12 @@ fn run_sends_the_heartbeat_over_loopback() {
             "--threshold",
             "1",
             "--realtime",
+            // a debug build on a loaded CI machine: the watchdog's wall-clock limits
+            // are widened so that only the heartbeat is under test here
+            "--stall-ms",
+            "2000",
+            "--deadline-ms",
+            "2000",
             "--duration",
             "1.5",
         ])

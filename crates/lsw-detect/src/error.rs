@@ -103,13 +103,12 @@ pub enum DetectError {
         best_tnr: f64,
     },
     /// An error in the data of one trial of an evaluation.
-    #[error("trial `{trial}`: {source}")]
+    #[error("trial `{trial}`: {cause}")]
     InTrial {
         /// The trial's id.
         trial: String,
         /// What went wrong.
-        #[source]
-        source: Box<DetectError>,
+        cause: Box<DetectError>,
     },
     /// An error from the signal-processing layer (the CUSUM detector).
     #[error(transparent)]

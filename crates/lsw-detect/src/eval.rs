@@ -267,7 +267,7 @@ fn check_trial(t: &TrialScores) -> Result<()> {
     }
     check_probabilities(&t.scores).map_err(|e| DetectError::InTrial {
         trial: t.trial.id.clone(),
-        source: Box::new(e),
+        cause: Box::new(e),
     })
 }
 

@@ -322,10 +322,10 @@ fn evaluate_rejects_bad_input() {
     let mut nan = dataset();
     nan[2].scores[17] = f32::NAN;
     match evaluate(&nan, &cfg).unwrap_err() {
-        DetectError::InTrial { trial, source } => {
+        DetectError::InTrial { trial, cause } => {
             assert_eq!(trial, "noisy");
             assert!(matches!(
-                *source,
+                *cause,
                 DetectError::NonFiniteScore { index: 17, .. }
             ));
         }

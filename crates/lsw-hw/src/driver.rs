@@ -11,16 +11,21 @@ use crate::generator::Generator;
 use crate::traits::{BlockInfo, BlockSink, Exciter, Recorder};
 
 /// An error of a driver that connects a source to a sink.
+///
+/// As every error of this crate (see [`crate::error`]), the message is complete on
+/// its own: [`Source`](DriverError::Source) and [`Sink`](DriverError::Sink) include
+/// the wrapped error's text and return no `source()`, so a chain printer shows the
+/// cause once. Match on the variant to get at the wrapped error.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum DriverError<A, B> {
     /// The source (recorder) failed, with a non-retryable error or too many retryable
     /// ones in a row.
     #[error("source: {0}")]
-    Source(#[source] A),
+    Source(A),
     /// The sink (block sink, exciter) failed.
     #[error("sink: {0}")]
-    Sink(#[source] B),
+    Sink(B),
     /// Source and sink run at different sample rates.
     #[error("sample rate mismatch: source {source_rate} Hz, sink {sink_rate} Hz")]
     SampleRateMismatch {

@@ -5,6 +5,14 @@
 //! the device-specific error onto a small, stable set of [`ErrorKind`]s. Generic code
 //! (a watchdog, a recording loop) reacts to the kind only: [`ErrorKind::is_retryable`]
 //! says whether calling the same method again can succeed.
+//!
+//! # Messages and causes
+//!
+//! Every message is complete on its own: a variant that wraps another error (an
+//! I/O error, hound's, serde_json's) includes that error's text in its own message
+//! and does **not** also return it from [`std::error::Error::source`], so a printer
+//! that walks the `source()` chain (anyhow's `{:#}`, `eyre`) shows each cause once.
+//! The wrapped error stays available as the variant's `cause` field.
 
 use std::convert::Infallible;
 use std::path::PathBuf;
@@ -114,23 +122,45 @@ impl<T: ErrorType + ?Sized> ErrorType for &mut T {
 #[non_exhaustive]
 pub enum HwError {
     /// An operating-system I/O error on a file (a missing file has
-    /// `source.kind() == std::io::ErrorKind::NotFound`).
-    #[error("{}: {source}", path.display())]
+    /// `cause.kind() == std::io::ErrorKind::NotFound`).
+    ///
+    /// The message includes the cause's, so `source()` is `None` (see the module
+    /// docs).
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file or folder involved.
         path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying error (its text is part of this error's message).
+        cause: std::io::Error,
     },
     /// The WAV decoder or encoder failed (malformed header, truncated data).
-    #[error("WAV file {}: {source}", path.display())]
+    #[error("WAV file {}: {cause}", path.display())]
     Wav {
         /// The file involved.
         path: PathBuf,
-        /// hound's error.
-        #[source]
-        source: hound::Error,
+        /// hound's error (its text is part of this error's message).
+        cause: hound::Error,
+    },
+    /// The WAV header declares more data than the file holds: the file was cut short
+    /// (or its header is corrupt). Nothing is read from such a file, so a truncated
+    /// recording is never taken for a shorter valid one; a recording whose writer was
+    /// killed can be fixed with [`repair`](crate::wav::repair).
+    #[error(
+        "WAV file {}: truncated or corrupt: the {chunk} declares {declared} {unit}, but the file holds {present}",
+        path.display()
+    )]
+    WavTruncated {
+        /// The file involved.
+        path: PathBuf,
+        /// What declares the length: `"data chunk"` (counted in samples) or
+        /// `"RIFF header"` (counted in bytes).
+        chunk: &'static str,
+        /// What the header declares, in `unit`s.
+        declared: u64,
+        /// What the file really holds, in `unit`s.
+        present: u64,
+        /// `"samples"` or `"bytes"`.
+        unit: &'static str,
     },
     /// The WAV file has another sample rate or channel count than required.
     #[error(
@@ -153,13 +183,17 @@ pub enum HwError {
     },
     /// The WAV sample encoding is not supported (only 8/16/24/32-bit integer and
     /// 32-bit float are).
-    #[error("WAV file {}: unsupported sample format {bits}-bit {format}", path.display())]
+    #[error(
+        "WAV file {}: unsupported sample format {bits}-bit {format}; expected 8, 16, 24 or 32-bit int or 32-bit float",
+        path.display()
+    )]
     WavSampleFormat {
         /// The file involved.
         path: PathBuf,
         /// Bits per sample in the header.
         bits: u16,
-        /// `"int"` or `"float"`.
+        /// `"int"`, `"float"`, or the name of another encoding (`"ADPCM"`,
+        /// `"A-law"`, `"mu-law"`, `"non-PCM"`).
         format: &'static str,
     },
     /// A parameter is outside its valid range.
@@ -183,12 +217,14 @@ pub enum HwError {
         got: usize,
     },
     /// A sample is NaN or infinite.
-    #[error("non-finite sample {value} at index {index}")]
+    #[error("non-finite sample {value} at index {index}{}", in_file(path.as_deref()))]
     NonFinite {
         /// Index of the first non-finite sample (in the block or file).
         index: usize,
         /// Its value.
         value: f32,
+        /// The WAV file it was read from (`None` for a buffer in memory).
+        path: Option<PathBuf>,
     },
     /// Samples were lost because the consumer was too slow (ring buffer full).
     #[error("overrun: {dropped} samples lost")]
@@ -221,13 +257,26 @@ pub enum HwError {
         what: String,
     },
     /// A dataset manifest cannot be parsed.
-    #[error("manifest {}: {source}", path.display())]
+    #[error("manifest {}: {cause}", path.display())]
     Manifest {
         /// The manifest file.
         path: PathBuf,
-        /// The JSON error (with line and column).
-        #[source]
-        source: serde_json::Error,
+        /// The JSON error, with line and column (its text is part of this error's
+        /// message).
+        cause: serde_json::Error,
+    },
+    /// A file, or a count in it, is larger than this crate accepts: a corrupt or
+    /// hostile input, refused before anything is allocated from it.
+    #[error("{}: {what} is {got}, more than the limit of {max}", path.display())]
+    TooLarge {
+        /// The file involved.
+        path: PathBuf,
+        /// What is too large (`"the file size in bytes"`, `"the number of recordings"`).
+        what: &'static str,
+        /// Its value.
+        got: u64,
+        /// The most accepted.
+        max: u64,
     },
     /// A dataset holds two recordings with the same id.
     #[error("dataset: duplicate recording id `{id}`")]
@@ -303,7 +352,7 @@ impl Error for HwError {
     fn kind(&self) -> ErrorKind {
         match self {
             HwError::Io { .. } => ErrorKind::Io,
-            HwError::Wav { source, .. } => match source {
+            HwError::Wav { cause, .. } => match cause {
                 hound::Error::IoError(_) => ErrorKind::Io,
                 hound::Error::Unsupported => ErrorKind::Unsupported,
                 _ => ErrorKind::InvalidInput,
@@ -312,7 +361,9 @@ impl Error for HwError {
             HwError::InvalidParameter { .. }
             | HwError::LengthMismatch { .. }
             | HwError::NonFinite { .. }
+            | HwError::WavTruncated { .. }
             | HwError::Manifest { .. }
+            | HwError::TooLarge { .. }
             | HwError::DuplicateId { .. }
             | HwError::InvalidMeta { .. }
             | HwError::RateMismatch { .. }
@@ -345,24 +396,24 @@ impl HwError {
     }
 
     /// Shorthand for [`HwError::Io`].
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
         HwError::Io {
             path: path.into(),
-            source,
+            cause,
         }
     }
 
     /// Converts a hound error on `path`: I/O errors become [`HwError::Io`], the rest
     /// [`HwError::Wav`].
-    pub fn wav(path: impl Into<PathBuf>, source: hound::Error) -> Self {
-        match source {
+    pub fn wav(path: impl Into<PathBuf>, cause: hound::Error) -> Self {
+        match cause {
             hound::Error::IoError(e) => HwError::Io {
                 path: path.into(),
-                source: e,
+                cause: e,
             },
             other => HwError::Wav {
                 path: path.into(),
-                source: other,
+                cause: other,
             },
         }
     }
@@ -387,7 +438,14 @@ pub fn check_finite(x: &[f32]) -> Result<()> {
         Some(index) => Err(HwError::NonFinite {
             index,
             value: x[index],
+            path: None,
         }),
         None => Ok(()),
     }
+}
+
+/// `" in FILE"` for a sample read from a file, nothing for a buffer.
+fn in_file(path: Option<&std::path::Path>) -> String {
+    path.map(|p| format!(" in {}", p.display()))
+        .unwrap_or_default()
 }

@@ -14,7 +14,8 @@
 //!   feature, a sound card through cpal (`live::LiveRecorder`).
 //! - Generators ([`generator`]): [`ToneSource`], [`ChirpSource`].
 //! - Drivers ([`driver`]): [`record`], [`play`], [`StopLatch`].
-//! - Datasets ([`dataset`]): a folder with `manifest.json` and mono WAVs.
+//! - Datasets ([`dataset`]): a folder with `manifest.json` and mono WAVs, validated
+//!   in full when opened and written so that an interrupted write never opens.
 //!
 //! Samples are `f32` in `[-1, 1)` (converter full scale), rates in Hz, times as
 //! [`std::time::Duration`] from the start of the stream.

@@ -408,17 +408,21 @@ impl std::fmt::Debug for WavRecorder {
 impl WavRecorder {
     /// Opens `path`, requiring mono (and `expected_sample_rate` Hz if given).
     ///
+    /// The header is checked against the file as by
+    /// [`read_mono`](crate::wav::read_mono): a file whose header declares more data
+    /// than it holds is refused here, not cut short while streaming.
+    ///
     /// # Errors
-    /// As [`read_mono`](crate::wav::read_mono).
+    /// As [`read_mono`](crate::wav::read_mono) ([`HwError::WavTruncated`] among
+    /// them); a non-finite sample is reported by the `read` that meets it.
     pub fn open(path: impl AsRef<Path>, expected_sample_rate: Option<u32>) -> Result<Self> {
         let path = path.as_ref();
-        let reader = open_mono(path, expected_sample_rate)?;
-        let spec = reader.spec();
+        let (reader, info) = open_mono(path, expected_sample_rate)?;
         Ok(WavRecorder {
             path: path.to_path_buf(),
-            len: u64::from(reader.len()),
+            len: info.samples,
             reader,
-            sample_rate: spec.sample_rate,
+            sample_rate: info.spec.sample_rate,
             pos: 0,
             sequence: 0,
             max_block: usize::MAX,
@@ -493,7 +497,7 @@ pub struct RepairReport {
 fn bad(path: &Path, reason: &str) -> HwError {
     HwError::Wav {
         path: path.to_path_buf(),
-        source: hound::Error::FormatError(match reason {
+        cause: hound::Error::FormatError(match reason {
             "riff" => "not a RIFF/WAVE file",
             "fmt" => "no fmt chunk before the data chunk",
             _ => "no data chunk",
@@ -549,7 +553,7 @@ pub fn repair(path: impl AsRef<Path>) -> Result<RepairReport> {
     f.read_exact(&mut size_field).map_err(io)?;
     let declared = u64::from(u32::from_le_bytes(size_field));
     let present = file_len.saturating_sub(data_start);
-    let data = (present / align * align).min(u64::from(u32::MAX) - (data_start - 8));
+    let data = (present / align * align).min(u64::from(u32::MAX).saturating_sub(data_start - 8));
     let truncated_bytes = present - data;
     let riff_declared = u64::from(u32::from_le_bytes([riff[4], riff[5], riff[6], riff[7]]));
     let riff_size = data_start + data - 8;

@@ -139,9 +139,9 @@ fn user_manifest_with_integer_wavs_and_absent_optionals_opens() {
 fn missing_manifest_and_missing_wav_name_the_path() {
     let dir = fresh_dir("missing");
     match Dataset::open(&dir).unwrap_err() {
-        HwError::Io { path, source } => {
+        HwError::Io { path, cause } => {
             assert_eq!(path, dir.join(MANIFEST_FILE));
-            assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            assert_eq!(cause.kind(), std::io::ErrorKind::NotFound);
         }
         e => panic!("{e:?}"),
     }

@@ -130,9 +130,9 @@ fn missing_file_names_the_path() {
     let _ = std::fs::remove_file(&p);
     let err = read_mono(&p, None).unwrap_err();
     match &err {
-        HwError::Io { path, source } => {
+        HwError::Io { path, cause } => {
             assert_eq!(path, &p);
-            assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            assert_eq!(cause.kind(), std::io::ErrorKind::NotFound);
         }
         other => panic!("wrong error {other:?}"),
     }

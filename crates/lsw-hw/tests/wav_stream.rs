@@ -161,9 +161,9 @@ fn repair_errors_are_typed() {
     assert!(matches!(repair(&p).unwrap_err(), HwError::Wav { .. }));
     let missing = tmp("nothing-here.wav");
     match recover_partial(&missing).unwrap_err() {
-        HwError::Io { path, source } => {
+        HwError::Io { path, cause } => {
             assert_eq!(path, partial_path(&missing));
-            assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            assert_eq!(cause.kind(), std::io::ErrorKind::NotFound);
         }
         e => panic!("{e:?}"),
     }

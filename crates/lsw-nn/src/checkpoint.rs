@@ -189,16 +189,30 @@ fn from_bytes(
     Ok(out)
 }
 
-fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+/// Writes `path` atomically: a temporary sibling, synced, then renamed over `path` (on
+/// failure the temporary file is removed and an existing `path` is untouched).
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write as _;
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(|e| NnError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| NnError::io(path, e))
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(NnError::io(&tmp, e));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        NnError::io(path, e)
+    })
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let s = serde_json::to_string_pretty(value).map_err(|e| NnError::Json {
         path: path.into(),
-        source: e,
+        cause: e,
     })?;
     write_file(path, s.as_bytes())
 }
@@ -207,7 +221,7 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     let s = std::fs::read_to_string(path).map_err(|e| NnError::io(path, e))?;
     serde_json::from_str(&s).map_err(|e| NnError::Json {
         path: path.into(),
-        source: e,
+        cause: e,
     })
 }
 

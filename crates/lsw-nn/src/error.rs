@@ -66,26 +66,24 @@ pub enum NnError {
         reason: String,
     },
     /// An I/O error on a file.
-    #[error("I/O error on {path}: {source}")]
+    #[error("I/O error on {path}: {cause}")]
     Io {
         /// The file or folder.
         path: PathBuf,
         /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A JSON (de)serialisation error.
-    #[error("JSON error on {path}: {source}")]
+    #[error("JSON error on {path}: {cause}")]
     Json {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        #[source]
-        source: serde_json::Error,
+        cause: serde_json::Error,
     },
     /// An error from candle.
     #[error("candle: {0}")]
-    Candle(#[from] candle_core::Error),
+    Candle(candle_core::Error),
     /// Training diverged (a NaN or infinite loss).
     #[error("training diverged at step {step}: loss {loss}")]
     Diverged {
@@ -94,6 +92,12 @@ pub enum NnError {
         /// The loss value.
         loss: f64,
     },
+}
+
+impl From<candle_core::Error> for NnError {
+    fn from(e: candle_core::Error) -> Self {
+        NnError::Candle(e)
+    }
 }
 
 /// Result alias of lsw-nn.
@@ -118,10 +122,10 @@ impl NnError {
     }
 
     /// An [`NnError::Io`].
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            cause,
         }
     }
 }

@@ -742,9 +742,9 @@ impl Svm {
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         let s = serde_json::to_string(self).map_err(|e| NnError::Json {
             path: path.into(),
-            source: e,
+            cause: e,
         })?;
-        std::fs::write(path, s).map_err(|e| NnError::io(path, e))
+        crate::checkpoint::write_file(path, s.as_bytes())
     }
 
     /// Load from JSON, checking consistency.
@@ -755,7 +755,7 @@ impl Svm {
         let s = std::fs::read_to_string(path).map_err(|e| NnError::io(path, e))?;
         let m: Self = serde_json::from_str(&s).map_err(|e| NnError::Json {
             path: path.into(),
-            source: e,
+            cause: e,
         })?;
         let d = m.standardizer.mean.len();
         let ok = m.standardizer.std.len() == d

@@ -5,18 +5,22 @@ use std::path::PathBuf;
 use lsw_hw::ErrorKind;
 
 /// Everything the runtime can fail with.
+///
+/// Every message is complete on its own: a variant that wraps a cause includes its
+/// text and does not also return it from [`std::error::Error::source`], so a chain
+/// printer never shows a cause twice.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RuntimeError {
     /// A front-end (signal-processing) error.
     #[error("front end: {0}")]
-    Dsp(#[from] lsw_dsp::DspError),
+    Dsp(lsw_dsp::DspError),
     /// A scorer (CNN) error.
     #[error("scorer: {0}")]
-    Nn(#[from] lsw_nn::NnError),
+    Nn(lsw_nn::NnError),
     /// A detector error.
     #[error("detector: {0}")]
-    Detect(#[from] lsw_detect::DetectError),
+    Detect(lsw_detect::DetectError),
     /// The recorder failed.
     #[error("recorder: {message}")]
     Recorder {
@@ -70,13 +74,12 @@ pub enum RuntimeError {
         reason: String,
     },
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
-        /// The file.
+        /// The file (or what was being done).
         path: PathBuf,
         /// The cause.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A bad parameter.
     #[error("invalid {name} = {value}: {reason}")]
@@ -88,6 +91,24 @@ pub enum RuntimeError {
         /// Why it is rejected.
         reason: String,
     },
+}
+
+impl From<lsw_dsp::DspError> for RuntimeError {
+    fn from(e: lsw_dsp::DspError) -> Self {
+        RuntimeError::Dsp(e)
+    }
+}
+
+impl From<lsw_nn::NnError> for RuntimeError {
+    fn from(e: lsw_nn::NnError) -> Self {
+        RuntimeError::Nn(e)
+    }
+}
+
+impl From<lsw_detect::DetectError> for RuntimeError {
+    fn from(e: lsw_detect::DetectError) -> Self {
+        RuntimeError::Detect(e)
+    }
 }
 
 /// The runtime's result type.

@@ -19,36 +19,110 @@ pub enum Reason {
     Starting,
     /// The detector's mean score reached the threshold: an obstacle is near.
     Obstacle,
-    /// The sensing chain failed (recorder error, dropped samples, bad samples).
+    /// The sensing chain failed: the watchdog or the recorder found a fault.
     Fault(Fault),
 }
 
-/// A failure of the sensing chain that stops the robot.
+/// A failure of the sensing chain that stops the robot (see [`crate::watchdog`] for
+/// how each is detected).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum Fault {
-    /// The recorder returned an error.
+    /// The recorder returned an error it cannot recover from.
     Recorder,
-    /// The recorder lost samples.
+    /// The recorder lost samples, or delivered a block twice or out of order.
     DroppedBlocks,
-    /// The samples could not be processed (NaN or infinite samples, a front-end or
-    /// scorer error).
+    /// The samples could not be processed (a front-end or scorer error).
     Processing,
     /// The stop sink failed (the robot may not have heard a stop).
     Sink,
+    /// The carrier is too weak: transmitter detached, amplifier off.
+    CarrierLoss,
+    /// The carrier is stronger than any healthy recording.
+    CarrierHigh,
+    /// The input is dead: receiver disconnected (or the device went away).
+    Disconnect,
+    /// Samples at full scale: the input is overdriven.
+    Clipping,
+    /// NaN or infinite samples.
+    NonFinite,
+    /// The input's DC level left its band.
+    DcDrift,
+    /// No block for longer than the limit (wall clock), or a recorder time-out.
+    Stall,
+    /// A block's processing ended later than the limit (wall clock).
+    Deadline,
+}
+
+/// Every fault, in the order of [`Fault`]'s variants.
+pub const ALL_FAULTS: [Fault; 12] = [
+    Fault::Recorder,
+    Fault::DroppedBlocks,
+    Fault::Processing,
+    Fault::Sink,
+    Fault::CarrierLoss,
+    Fault::CarrierHigh,
+    Fault::Disconnect,
+    Fault::Clipping,
+    Fault::NonFinite,
+    Fault::DcDrift,
+    Fault::Stall,
+    Fault::Deadline,
+];
+
+impl Fault {
+    /// The token after `fault:`: `"recorder"`, `"dropped-blocks"`, `"processing"`,
+    /// `"sink"`, `"carrier-loss"`, `"carrier-high"`, `"disconnect"`, `"clipping"`,
+    /// `"non-finite"`, `"dc-drift"`, `"stall"`, `"deadline"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Fault::Recorder => "recorder",
+            Fault::DroppedBlocks => "dropped-blocks",
+            Fault::Processing => "processing",
+            Fault::Sink => "sink",
+            Fault::CarrierLoss => "carrier-loss",
+            Fault::CarrierHigh => "carrier-high",
+            Fault::Disconnect => "disconnect",
+            Fault::Clipping => "clipping",
+            Fault::NonFinite => "non-finite",
+            Fault::DcDrift => "dc-drift",
+            Fault::Stall => "stall",
+            Fault::Deadline => "deadline",
+        }
+    }
+
+    /// The reason token, `"fault:<token>"`.
+    pub fn reason_str(self) -> &'static str {
+        match self {
+            Fault::Recorder => "fault:recorder",
+            Fault::DroppedBlocks => "fault:dropped-blocks",
+            Fault::Processing => "fault:processing",
+            Fault::Sink => "fault:sink",
+            Fault::CarrierLoss => "fault:carrier-loss",
+            Fault::CarrierHigh => "fault:carrier-high",
+            Fault::Disconnect => "fault:disconnect",
+            Fault::Clipping => "fault:clipping",
+            Fault::NonFinite => "fault:non-finite",
+            Fault::DcDrift => "fault:dc-drift",
+            Fault::Stall => "fault:stall",
+            Fault::Deadline => "fault:deadline",
+        }
+    }
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 impl Reason {
-    /// The token: `"starting"`, `"obstacle"`, `"fault:recorder"`, `"fault:dropped-blocks"`,
-    /// `"fault:processing"`, `"fault:sink"`.
+    /// The token: `"starting"`, `"obstacle"`, or `"fault:<what>"` ([`Fault::reason_str`]).
     pub fn as_str(self) -> &'static str {
         match self {
             Reason::Starting => "starting",
             Reason::Obstacle => "obstacle",
-            Reason::Fault(Fault::Recorder) => "fault:recorder",
-            Reason::Fault(Fault::DroppedBlocks) => "fault:dropped-blocks",
-            Reason::Fault(Fault::Processing) => "fault:processing",
-            Reason::Fault(Fault::Sink) => "fault:sink",
+            Reason::Fault(f) => f.reason_str(),
         }
     }
 
@@ -81,19 +155,16 @@ impl Serialize for Reason {
 impl<'de> Deserialize<'de> for Reason {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = Cow::<'de, str>::deserialize(d)?;
-        Ok(match s.as_ref() {
-            "starting" => Reason::Starting,
-            "obstacle" => Reason::Obstacle,
-            "fault:recorder" => Reason::Fault(Fault::Recorder),
-            "fault:dropped-blocks" => Reason::Fault(Fault::DroppedBlocks),
-            "fault:processing" => Reason::Fault(Fault::Processing),
-            "fault:sink" => Reason::Fault(Fault::Sink),
-            other => {
-                return Err(serde::de::Error::custom(format!(
-                    "unknown reason {other:?}"
-                )))
-            }
-        })
+        match s.as_ref() {
+            "starting" => return Ok(Reason::Starting),
+            "obstacle" => return Ok(Reason::Obstacle),
+            _ => {}
+        }
+        ALL_FAULTS
+            .iter()
+            .find(|f| f.reason_str() == s.as_ref())
+            .map(|&f| Reason::Fault(f))
+            .ok_or_else(|| serde::de::Error::custom(format!("unknown reason {s:?}")))
     }
 }
 
@@ -179,7 +250,8 @@ pub struct Event {
     pub kind: EventKind,
     /// Why (for a clear: the reason of the stop it ends).
     pub reason: Reason,
-    /// When: the end of the decision (or of the block, for a fault) that caused it.
+    /// When: the end of the decision that caused it, or for a fault the end of the
+    /// samples that showed it (the check chunk, the block, or the gap).
     pub at: StreamTime,
     /// The decision's mean score (NaN for a fault before any decision).
     pub score: f64,

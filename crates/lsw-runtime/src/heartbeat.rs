@@ -66,14 +66,14 @@ pub enum HeartbeatError {
         reason: &'static str,
     },
     /// A socket operation failed.
-    #[error("heartbeat socket {op} {addr}: {source}")]
+    #[error("heartbeat socket {op} {addr}: {cause}")]
     Io {
         /// What was done: `"bind"`, `"connect"`, `"send"`, `"recv"`, ...
         op: &'static str,
         /// The address involved (the target for a send, the local address otherwise).
         addr: SocketAddr,
         /// The operating system's error.
-        source: io::Error,
+        cause: io::Error,
     },
     /// A datagram is longer than [`HeartbeatDatagram::MAX_DATAGRAM_BYTES`].
     #[error("heartbeat datagram of {len} bytes exceeds the limit of {max} bytes")]
@@ -91,10 +91,10 @@ pub enum HeartbeatError {
     },
     /// A datagram is not a JSON object of the heartbeat format (syntax, missing or
     /// unknown field, wrong type, number out of range).
-    #[error("heartbeat datagram is not valid JSON: {source}")]
+    #[error("heartbeat datagram is not valid JSON: {cause}")]
     Json {
         /// serde_json's error (with line and column).
-        source: serde_json::Error,
+        cause: serde_json::Error,
     },
     /// A datagram is well-formed JSON but a field breaks a rule of the format.
     #[error("heartbeat datagram field `{field}`: {reason}")]
@@ -114,7 +114,7 @@ impl lsw_hw::Error for HeartbeatError {
             | HeartbeatError::InvalidUtf8 { .. }
             | HeartbeatError::Json { .. }
             | HeartbeatError::InvalidField { .. } => ErrorKind::InvalidInput,
-            HeartbeatError::Io { source, .. } => match source.kind() {
+            HeartbeatError::Io { cause, .. } => match cause.kind() {
                 io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut => ErrorKind::Timeout,
                 io::ErrorKind::ConnectionRefused
                 | io::ErrorKind::ConnectionReset
@@ -140,8 +140,8 @@ impl HeartbeatError {
         self.kind().is_retryable()
     }
 
-    fn io(op: &'static str, addr: SocketAddr, source: io::Error) -> Self {
-        HeartbeatError::Io { op, addr, source }
+    fn io(op: &'static str, addr: SocketAddr, cause: io::Error) -> Self {
+        HeartbeatError::Io { op, addr, cause }
     }
 
     fn config(name: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Self {
@@ -212,7 +212,7 @@ struct WireOut<'a> {
 impl WireOut<'_> {
     /// Appends the compact JSON encoding to `buf` (never allocates when `buf` has room).
     fn encode(&self, buf: &mut Vec<u8>) -> Result<(), HeartbeatError> {
-        serde_json::to_writer(buf, self).map_err(|source| HeartbeatError::Json { source })
+        serde_json::to_writer(buf, self).map_err(|cause| HeartbeatError::Json { cause })
     }
 }
 
@@ -353,7 +353,7 @@ impl HeartbeatDatagram {
             valid_up_to: e.valid_up_to(),
         })?;
         let d: HeartbeatDatagram =
-            serde_json::from_str(text).map_err(|source| HeartbeatError::Json { source })?;
+            serde_json::from_str(text).map_err(|cause| HeartbeatError::Json { cause })?;
         d.validate()?;
         Ok(d)
     }

@@ -22,11 +22,11 @@
 //!     StopCommand::Clear { .. } => { /* robot may move */ }
 //! });
 //! let mut pipeline = Pipeline::new(recorder(), &model, &PipelineConfig::default(), sink)?;
-//! while let Some(_block) = pipeline.step(&mut |out| {
+//! while !pipeline.step(&mut |out| {
 //!     if let Output::Event(e) = out {
 //!         println!("{:?} at {:.2} s ({})", e.kind, e.time_s(), e.reason);
 //!     }
-//! })? {}
+//! })?.is_end() {}
 //! # Ok::<(), lsw_runtime::RuntimeError>(())
 //! ```
 //!
@@ -36,20 +36,30 @@
 //! - Sinks: [`CallbackSink`], [`NullSink`], [`JsonLines`] (events), and the
 //!   [`UdpHeartbeat`] link with its robot-side [`HeartbeatMonitor`] (fail-safe by
 //!   absence).
+//! - [`watchdog`]: the signal-health checks beside the scorer (carrier loss,
+//!   disconnect, clipping, NaN, DC drift, dropped blocks, stalls, deadlines), each a
+//!   latched stop with its own reason.
+//! - [`capture`]: a capture thread and wait-free ring between a device and the
+//!   pipeline (overruns counted, stalls noticed); [`inject`]: fault injection for tests.
 //! - [`offline`]: whole recordings through the same pipeline (scores, events).
 #![deny(missing_docs)]
 
+pub mod capture;
 mod error;
 mod event;
 mod heartbeat;
+pub mod inject;
 mod model;
 pub mod offline;
 mod pipeline;
 mod sink;
+pub mod watchdog;
 
+pub use capture::{spawn_capture, CaptureConfig, CaptureThread, Paced, RingRecorder};
 pub use error::{Result, RuntimeError};
 pub use event::{
     DecisionInfo, Event, EventKind, Fault, Output, Reason, State, StreamTime, WindowScore,
+    ALL_FAULTS,
 };
 pub use heartbeat::{
     HeartbeatConfig, HeartbeatDatagram, HeartbeatError, HeartbeatMonitor, HeartbeatState,
@@ -58,8 +68,13 @@ pub use heartbeat::{
 pub use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
 pub use model::{
     DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, DETECTOR_FORMAT_VERSION, REPORT_FILE,
+    WATCHDOG_FILE,
 };
 pub use pipeline::{
-    Pipeline, PipelineConfig, PipelineStats, DEFAULT_BLOCK_LEN, MAX_BATCH, MAX_BLOCK_LEN,
+    Pipeline, PipelineConfig, PipelineStats, Step, DEFAULT_BLOCK_LEN, MAX_BATCH, MAX_BLOCK_LEN,
 };
 pub use sink::{CallbackSink, JsonLines, NullSink, StopCommand};
+pub use watchdog::{
+    Clock, FaultCounts, HealthStats, ManualClock, MonotonicClock, Watchdog, WatchdogCalibrator,
+    WatchdogConfig,
+};

@@ -8,6 +8,8 @@
 //!   training.json       TrainingMeta (epochs, checksums)
 //!   detector.json       DetectorInfo: DetectorConfig (threshold, N, hop) and where the
 //!                       threshold came from
+//!   watchdog.json       optional: WatchdogConfig calibrated from healthy training
+//!                       recordings (without it the pipeline uses the wide defaults)
 //!   report.json         optional: the training report of whoever made the model
 //! ```
 
@@ -19,11 +21,14 @@ use lsw_nn::{CnnModel, Device, TrainingMeta};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, RuntimeError};
+use crate::watchdog::WatchdogConfig;
 
 /// The detector file of a model folder.
 pub const DETECTOR_FILE: &str = "detector.json";
 /// The optional training report of a model folder.
 pub const REPORT_FILE: &str = "report.json";
+/// The optional calibrated watchdog of a model folder.
+pub const WATCHDOG_FILE: &str = "watchdog.json";
 /// Version of `detector.json`.
 pub const DETECTOR_FORMAT_VERSION: u32 = 1;
 
@@ -68,12 +73,13 @@ pub struct Model {
     cnn: CnnModel,
     front_end: FrontEndConfig,
     detector: DetectorInfo,
+    watchdog: Option<WatchdogConfig>,
 }
 
-fn io(path: &Path, source: std::io::Error) -> RuntimeError {
+fn io(path: &Path, cause: std::io::Error) -> RuntimeError {
     RuntimeError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     }
 }
 
@@ -107,6 +113,7 @@ impl Model {
             cnn,
             front_end,
             detector,
+            watchdog: None,
         })
     }
 
@@ -143,12 +150,26 @@ impl Model {
                 ),
             ));
         }
+        let wd_path = dir.join(WATCHDOG_FILE);
+        let watchdog = if wd_path.is_file() {
+            let text = std::fs::read_to_string(&wd_path).map_err(|e| {
+                RuntimeError::model(dir, format!("cannot read {WATCHDOG_FILE}: {e}"))
+            })?;
+            let cfg: WatchdogConfig = serde_json::from_str(&text)
+                .map_err(|e| RuntimeError::model(&wd_path, format!("invalid JSON: {e}")))?;
+            cfg.validate()
+                .map_err(|e| RuntimeError::model(&wd_path, e.to_string()))?;
+            Some(cfg)
+        } else {
+            None
+        };
         let cnn = lsw_nn::checkpoint::load_model(dir, &Device::Cpu)
             .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
-        Model::new(cnn, detector).map_err(|e| match e {
+        let model = Model::new(cnn, detector).map_err(|e| match e {
             RuntimeError::Model { reason, .. } => RuntimeError::model(dir, reason),
             other => other,
-        })
+        })?;
+        Ok(Self { watchdog, ..model })
     }
 
     /// Writes the model folder `dir` atomically: everything goes to a temporary sibling
@@ -186,6 +207,11 @@ impl Model {
             let det = serde_json::to_string_pretty(&self.detector)
                 .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
             std::fs::write(tmp.join(DETECTOR_FILE), det).map_err(|e| io(&tmp, e))?;
+            if let Some(w) = &self.watchdog {
+                let w = serde_json::to_string_pretty(w)
+                    .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
+                std::fs::write(tmp.join(WATCHDOG_FILE), w).map_err(|e| io(&tmp, e))?;
+            }
             if let Some(r) = report {
                 let r = serde_json::to_string_pretty(r)
                     .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
@@ -212,6 +238,21 @@ impl Model {
     /// The detector and its threshold's origin.
     pub fn detector(&self) -> &DetectorInfo {
         &self.detector
+    }
+
+    /// The calibrated watchdog, if the model has one.
+    pub fn watchdog(&self) -> Option<&WatchdogConfig> {
+        self.watchdog.as_ref()
+    }
+
+    /// The same model with a calibrated watchdog (saved as `watchdog.json`).
+    ///
+    /// # Errors
+    /// The config's own [`WatchdogConfig::validate`] errors.
+    pub fn with_watchdog(mut self, watchdog: WatchdogConfig) -> Result<Self> {
+        watchdog.validate()?;
+        self.watchdog = Some(watchdog);
+        Ok(self)
     }
 
     /// The same model with another detector threshold.

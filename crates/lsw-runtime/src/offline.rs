@@ -1,5 +1,9 @@
 //! Whole recordings through the same [`Pipeline`] as live streams: every window score,
 //! decision and event of a recording, for `score`, `detect` and `eval`.
+//!
+//! The watchdog runs as in a live stream, except its wall-clock checks (stall,
+//! deadline): a file is read at the machine's pace, so they would measure the machine,
+//! not the sensor.
 
 use std::path::Path;
 
@@ -65,14 +69,16 @@ pub fn run_recorder_with_progress<R: Recorder>(
     config: &PipelineConfig,
     progress: &mut dyn FnMut(u64),
 ) -> Result<RecordingRun> {
-    let mut p = Pipeline::new(recorder, model, config, NullSink)?;
+    // files run at the machine's pace: no wall-clock checks, so results are repeatable
+    let config = config.clone().for_files(model);
+    let mut p = Pipeline::new(recorder, model, &config, NullSink)?;
     let (mut windows, mut decisions, mut events) = (Vec::new(), Vec::new(), Vec::new());
     let mut collect = |o: Output<'_>| match o {
         Output::Window(w) => windows.push(*w),
         Output::Decision(d) => decisions.push(*d),
         Output::Event(e) => events.push(*e),
     };
-    while p.step(&mut collect)?.is_some() {
+    while !p.step(&mut collect)?.is_end() {
         progress(p.stats().samples);
     }
     Ok(RecordingRun {

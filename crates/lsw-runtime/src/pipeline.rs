@@ -19,9 +19,25 @@
 //! The pipeline starts in `Stop(Starting)`: until its first decision it has no evidence
 //! that the surface is clear. The first decision moves it to `Clear` or
 //! `Stop(Obstacle)`; later the detector's own Stop / Clear events (with its hold and
-//! re-arm rules) drive it. A recorder error, dropped samples or unprocessable samples
-//! are faults: the state becomes `Stop(Fault(..))`, the sink hears it, and the call
-//! returns the error (the pipeline must be rebuilt).
+//! re-arm rules) drive it.
+//!
+//! # Faults
+//!
+//! The [`Watchdog`](crate::watchdog) checks every sample beside the scorer (carrier
+//! level, disconnect, clipping, NaN, DC drift), the block sequence (dropped or
+//! repeated blocks) and, on the wall clock, stalls and compute deadlines. A fault
+//! stops at once with `Stop(Fault(..))` (an [`Output::Event`] at the end of the
+//! samples that showed it, and the sink), and the stop is latched: it clears only
+//! after [`WatchdogConfig::clear_after_s`](crate::WatchdogConfig::clear_after_s) of
+//! healthy signal and a negative decision whose whole input (its windows and their
+//! normalisation context) lies after the fault. The stream goes on through such
+//! faults: NaN samples are replaced by zeros, a gap of dropped samples up to
+//! [`WatchdogConfig::max_gap_s`](crate::WatchdogConfig::max_gap_s) is zero-filled
+//! (so the time base stays true), a repeated block is skipped, and a recorder
+//! time-out or overrun ([`ErrorKind::is_retryable`](lsw_hw::ErrorKind::is_retryable))
+//! returns [`Step::Missed`]. What cannot be recovered from (a recorder that went
+//! away or failed otherwise, a longer gap, a processing or sink error) also stops
+//! the sink first, then ends the stream with the error.
 //!
 //! The sink is told the **current state after every block** (`stop` while stopped,
 //! `resume` while clear): a heartbeat link ([`crate::UdpHeartbeat`]) sends that as its
@@ -31,7 +47,8 @@
 //!
 //! # Cost
 //!
-//! All buffers are allocated in [`Pipeline::new`]; `step` allocates nothing of its own.
+//! All buffers are allocated in [`Pipeline::new`]; `step` allocates nothing of its own
+//! (the watchdog included).
 //! The candle forward pass inside the scorer allocates its tensors (replaced by a
 //! preallocated engine later). The result for any `block_len` is the same (windows,
 //! decisions and events are identical; property-tested).
@@ -39,7 +56,7 @@
 use lsw_detect::{DetectorConfig, MeanDetector};
 use lsw_dsp::frontend::FrontEnd;
 use lsw_dsp::Complex32;
-use lsw_hw::{BlockInfo, Error as _, Recorder, StopSink};
+use lsw_hw::{BlockInfo, Error as _, ErrorKind, Recorder, StopSink};
 use lsw_nn::StreamScorer;
 use serde::{Deserialize, Serialize};
 
@@ -48,6 +65,7 @@ use crate::event::{
     DecisionInfo, Event, EventKind, Fault, Output, Reason, State, StreamTime, WindowScore,
 };
 use crate::model::Model;
+use crate::watchdog::{Clock, FaultCounts, MonotonicClock, Watchdog, WatchdogConfig};
 
 /// Default samples per recorder read: 960 = 0.01 s at 96 kHz.
 pub const DEFAULT_BLOCK_LEN: usize = 960;
@@ -68,6 +86,9 @@ pub struct PipelineConfig {
     /// The detector; `None` (the default) takes the model's, with the threshold chosen
     /// when it was trained.
     pub detector: Option<DetectorConfig>,
+    /// The watchdog; `None` (the default) takes the model's calibrated one
+    /// (`watchdog.json`), or [`WatchdogConfig::default`] for a model without one.
+    pub watchdog: Option<WatchdogConfig>,
 }
 
 impl Default for PipelineConfig {
@@ -76,17 +97,31 @@ impl Default for PipelineConfig {
             block_len: DEFAULT_BLOCK_LEN,
             max_batch: lsw_nn::stream::DEFAULT_MAX_BATCH,
             detector: None,
+            watchdog: None,
         }
     }
 }
 
 impl PipelineConfig {
+    /// The same config for a run over a file: the watchdog (this config's, else the
+    /// model's, else the default) without its wall-clock checks, which would measure
+    /// the machine's load rather than the sensor.
+    pub fn for_files(mut self, model: &Model) -> Self {
+        let wd = self
+            .watchdog
+            .take()
+            .or_else(|| model.watchdog().cloned())
+            .unwrap_or_default();
+        self.watchdog = Some(wd.without_wall_clock());
+        self
+    }
+
     /// Checks every field.
     ///
     /// # Errors
     /// [`RuntimeError::InvalidParameter`] for a block of 0 or more than
     /// [`MAX_BLOCK_LEN`] samples, a batch of 0 or more than [`MAX_BATCH`], or the
-    /// detector's own errors.
+    /// detector's and watchdog's own errors.
     pub fn validate(&self) -> Result<()> {
         if !(1..=MAX_BLOCK_LEN).contains(&self.block_len) {
             return Err(RuntimeError::invalid(
@@ -104,6 +139,9 @@ impl PipelineConfig {
         }
         if let Some(d) = &self.detector {
             d.validate()?;
+        }
+        if let Some(w) = &self.watchdog {
+            w.validate()?;
         }
         Ok(())
     }
@@ -124,6 +162,37 @@ pub struct PipelineStats {
     pub stops: u64,
     /// Clear events.
     pub clears: u64,
+    /// Samples lost by the recorder (zero-filled).
+    pub dropped: u64,
+    /// Fault stops (latched stops caused by a fault).
+    pub fault_stops: u64,
+}
+
+/// What one [`Pipeline::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// A block was read and processed.
+    Block(BlockInfo),
+    /// No block this time: the recorder timed out or overran (a `stall` or
+    /// `dropped-blocks` fault now holds the robot); call `step` again.
+    Missed,
+    /// The stream has ended.
+    End,
+}
+
+impl Step {
+    /// Whether the stream has ended.
+    pub fn is_end(&self) -> bool {
+        matches!(self, Step::End)
+    }
+
+    /// The block, if one was processed.
+    pub fn block(&self) -> Option<&BlockInfo> {
+        match self {
+            Step::Block(b) => Some(b),
+            _ => None,
+        }
+    }
 }
 
 /// The streaming pipeline (see the module docs).
@@ -134,17 +203,30 @@ pub struct Pipeline<R, S> {
     front: FrontEnd,
     scorer: StreamScorer,
     detector: MeanDetector,
+    watchdog: Watchdog,
+    clock: Box<dyn Clock>,
     sample_rate: u32,
     buf: Vec<f32>,
+    zeros: Vec<f32>,
     z: Vec<Complex32>,
     probs: Vec<f32>,
+    /// A block's faults: (analytic samples before it, fault, at sample).
+    pending: Vec<(usize, Fault, u64)>,
+    /// What the robot is told.
     state: State,
+    /// What the detector alone says (`Stop(Starting)`, `Clear` or `Stop(Obstacle)`).
+    obstacle: State,
     stats: PipelineStats,
     /// Input sample of front-end output 0.
     origin: i64,
     context: u64,
     window: u64,
     span_windows: u64,
+    /// The next sample expected from the recorder, and the next block number.
+    next_sample: u64,
+    next_sequence: u64,
+    max_gap: u64,
+    last_arrival: Option<std::time::Duration>,
     ended: bool,
 }
 
@@ -173,26 +255,52 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
             .clone()
             .unwrap_or_else(|| model.detector().detector.clone());
         let detector = MeanDetector::new(&det_cfg)?;
+        let wd_cfg = config
+            .watchdog
+            .clone()
+            .or_else(|| model.watchdog().cloned())
+            .unwrap_or_default();
+        let origin = front.origin_samples();
+        let watchdog = Watchdog::new(&wd_cfg, sample_rate, origin)?;
+        let chunks = config.block_len / usize::try_from(watchdog.check_len()).unwrap_or(1).max(1);
+        let pending = 2 * (chunks + 2);
         let cnn = model.cnn().config();
         let probs = vec![0.0; scorer.max_outputs(config.block_len)];
         Ok(Self {
             recorder,
             sink,
-            origin: front.origin_samples(),
+            origin,
             front,
             scorer,
             detector,
+            watchdog,
+            clock: Box::new(MonotonicClock::new()),
             sample_rate,
             buf: vec![0.0; config.block_len],
+            zeros: vec![0.0; config.block_len],
             z: vec![Complex32::default(); config.block_len],
             probs,
+            // at most one raw and one carrier fault per check chunk
+            pending: Vec::with_capacity(pending),
             state: State::Stop(Reason::Starting),
+            obstacle: State::Stop(Reason::Starting),
             stats: PipelineStats::default(),
             context: cnn.context as u64,
             window: cnn.window as u64,
             span_windows: det_cfg.n_windows as u64,
+            next_sample: 0,
+            next_sequence: 0,
+            max_gap: (wd_cfg.max_gap_s * f64::from(sample_rate)).round() as u64,
+            last_arrival: None,
             ended: false,
         })
+    }
+
+    /// Uses `clock` for the wall-clock checks (stall, deadline) instead of the
+    /// operating system's monotonic clock: a [`crate::ManualClock`] in tests.
+    pub fn with_clock(mut self, clock: impl Clock + 'static) -> Self {
+        self.clock = Box::new(clock);
+        self
     }
 
     /// The current state.
@@ -203,6 +311,16 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     /// What has been processed so far.
     pub fn stats(&self) -> PipelineStats {
         self.stats
+    }
+
+    /// Every fault the watchdog has seen.
+    pub fn fault_counts(&self) -> FaultCounts {
+        self.watchdog.counts()
+    }
+
+    /// The watchdog's thresholds in use.
+    pub fn watchdog_config(&self) -> &WatchdogConfig {
+        self.watchdog.config()
     }
 
     /// The recorder's sample rate, Hz.
@@ -241,72 +359,81 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         (self.recorder, self.sink)
     }
 
-    /// Reads and processes one block; every window score, decision and event it causes
-    /// goes to `out`, in stream order, and then the sink hears the current state.
-    /// Returns the block's info, or `None` at the end of the stream.
+    /// Reads and processes one block; every fault, window score, decision and event it
+    /// causes goes to `out` (a block's signal faults before its windows), and then the
+    /// sink hears the current state.
     ///
     /// # Errors
-    /// - a recorder error ([`RuntimeError::Recorder`]) or dropped samples
-    ///   ([`RuntimeError::Dropped`]), a front-end or scorer error (non-finite samples):
-    ///   each first stops the sink with a fault reason;
+    /// - a recorder error that cannot be retried ([`RuntimeError::Recorder`]), a gap
+    ///   longer than the watchdog bridges ([`RuntimeError::Dropped`]), a front-end or
+    ///   scorer error: each first stops the sink with a fault reason, then ends the
+    ///   stream;
     /// - [`RuntimeError::Empty`] at the end of a stream that gave no sample, or too
     ///   few for one window score;
     /// - [`RuntimeError::Sink`] when the sink fails.
-    pub fn step(&mut self, out: &mut impl FnMut(Output<'_>)) -> Result<Option<BlockInfo>> {
+    pub fn step(&mut self, out: &mut impl FnMut(Output<'_>)) -> Result<Step> {
         if self.ended {
-            return Ok(None);
+            return Ok(Step::End);
         }
         let info = match self.recorder.read(&mut self.buf) {
             Ok(info) => info,
-            Err(e) => {
-                let err = RuntimeError::Recorder {
-                    kind: e.kind(),
-                    message: e.to_string(),
-                };
-                return Err(self.fault(Fault::Recorder, err, out));
-            }
+            Err(e) => return self.recorder_error(&e, out),
         };
+        let arrival = self.clock.now();
         if info.is_end() {
             self.ended = true;
-            return self.end();
+            return self.end().map(|()| Step::End);
         }
         self.stats.blocks += 1;
-        if info.dropped > 0 {
-            let err = RuntimeError::Dropped {
-                dropped: info.dropped,
-                at_sample: info.first_sample,
-            };
-            return Err(self.fault(Fault::DroppedBlocks, err, out));
-        }
         if info.sample_rate != self.sample_rate {
             let err = RuntimeError::SampleRateMismatch {
                 expected: f64::from(self.sample_rate),
                 got: f64::from(info.sample_rate),
             };
-            return Err(self.fault(Fault::Recorder, err, out));
+            return Err(self.fatal(Fault::Recorder, err, out));
         }
-        let len = info.len.min(self.buf.len());
-        let k = match self.front.process(&self.buf[..len], &mut self.z) {
-            Ok(k) => k,
-            Err(e) => return Err(self.fault(Fault::Processing, e.into(), out)),
-        };
-        let n = match self.scorer.process(&self.z[..k], &mut self.probs) {
-            Ok(n) => n,
-            Err(e) => return Err(self.fault(Fault::Processing, e.into(), out)),
-        };
-        self.stats.samples += len as u64;
-        for i in 0..n {
-            let score = self.probs[i];
-            if let Err(e) = self.window_scored(score, out) {
-                return Err(self.fault(Fault::Processing, e, out));
+        if let (Some(limit), Some(last)) = (self.watchdog.config().stall_s, self.last_arrival) {
+            if arrival.saturating_sub(last).as_secs_f64() > limit {
+                self.fault(Fault::Stall, info.first_sample, out);
             }
         }
-        let at = StreamTime {
-            sample: info.end_sample(),
-            sample_rate: self.sample_rate,
-        };
+        self.last_arrival = Some(arrival);
+        let len = info.len.min(self.buf.len());
+        // the block sequence: repeats are skipped, gaps bridged with zeros
+        let repeated = info.first_sample < self.next_sample
+            || (info.sequence < self.next_sequence && self.stats.blocks > 1);
+        if repeated {
+            self.next_sequence = self.next_sequence.max(info.sequence.saturating_add(1));
+            self.fault(Fault::DroppedBlocks, self.next_sample, out);
+            self.tell_sink(self.stream_time(self.next_sample))?;
+            return Ok(Step::Block(info));
+        }
+        let gap = info.first_sample - self.next_sample;
+        if gap > 0 || info.dropped > 0 || info.sequence > self.next_sequence {
+            self.fault(Fault::DroppedBlocks, info.first_sample, out);
+            if gap > self.max_gap {
+                let err = RuntimeError::Dropped {
+                    dropped: gap,
+                    at_sample: info.first_sample,
+                };
+                return Err(self.fatal(Fault::DroppedBlocks, err, out));
+            }
+            self.bridge(gap, out)?;
+        }
+        self.next_sequence = info.sequence.saturating_add(1);
+        self.next_sample = info.first_sample + len as u64;
+        self.process_block(info.first_sample, len, out)?;
+        self.stats.samples += len as u64;
+        let at = self.stream_time(info.end_sample());
         self.tell_sink(at)?;
-        Ok(Some(info))
+        if let Some(limit) = self.watchdog.config().deadline_s {
+            if self.clock.now().saturating_sub(arrival).as_secs_f64() > limit
+                && self.fault(Fault::Deadline, info.end_sample(), out)
+            {
+                self.tell_sink(at)?;
+            }
+        }
+        Ok(Step::Block(info))
     }
 
     /// Runs [`Pipeline::step`] until the end of the stream.
@@ -314,8 +441,157 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     /// # Errors
     /// As [`Pipeline::step`].
     pub fn run(&mut self, out: &mut impl FnMut(Output<'_>)) -> Result<PipelineStats> {
-        while self.step(out)?.is_some() {}
+        while !self.step(out)?.is_end() {}
         Ok(self.stats)
+    }
+
+    fn stream_time(&self, sample: u64) -> StreamTime {
+        StreamTime {
+            sample,
+            sample_rate: self.sample_rate,
+        }
+    }
+
+    /// The watchdog, front end and scorer over `self.buf[..len]` (input samples from
+    /// `first`).
+    ///
+    /// Chunk by chunk (aligned on the sample clock) the watchdog checks (and sanitises)
+    /// the raw samples, the front end filters them and the watchdog checks the carrier;
+    /// each fault is noted with the analytic sample it follows. The scorer then runs
+    /// over the block's analytic samples in as few calls as the faults allow (one, in
+    /// a healthy block: batched), each fault taking effect between the windows before
+    /// and after it. So faults and windows interleave the same for any block split.
+    fn process_block(
+        &mut self,
+        first: u64,
+        len: usize,
+        out: &mut impl FnMut(Output<'_>),
+    ) -> Result<()> {
+        let check = usize::try_from(self.watchdog.check_len()).unwrap_or(usize::MAX);
+        self.pending.clear();
+        let mut off = 0;
+        let mut k = 0;
+        while off < len {
+            let pos = first + off as u64;
+            let to_boundary = check - usize::try_from(pos % check as u64).unwrap_or(0);
+            let n = (len - off).min(to_boundary);
+            let mut raw_fault = None;
+            self.watchdog
+                .check_raw(pos, &mut self.buf[off..off + n], &mut |f, at| {
+                    raw_fault = Some((f, at));
+                });
+            let made = match self
+                .front
+                .process(&self.buf[off..off + n], &mut self.z[k..])
+            {
+                Ok(m) => m,
+                Err(e) => return Err(self.fatal(Fault::Processing, e.into(), out)),
+            };
+            let mut i = k;
+            while i < k + made {
+                let m = (k + made - i).min(self.watchdog.analytic_to_boundary());
+                let pending = &mut self.pending;
+                self.watchdog
+                    .check_analytic(&self.z[i..i + m], &mut |f, at| {
+                        if pending.len() < pending.capacity() {
+                            pending.push((i + m, f, at));
+                        }
+                    });
+                i += m;
+            }
+            k += made;
+            if let Some((f, at)) = raw_fault {
+                if self.pending.len() < self.pending.capacity() {
+                    self.pending.push((k, f, at));
+                }
+            }
+            off += n;
+        }
+        let mut cursor = 0;
+        for p in 0..self.pending.len() {
+            let (zpos, f, at) = self.pending[p];
+            if zpos > cursor {
+                self.score(cursor, zpos - cursor, out)?;
+                cursor = zpos;
+            }
+            self.fault(f, at, out);
+        }
+        if k > cursor {
+            self.score(cursor, k - cursor, out)?;
+        }
+        Ok(())
+    }
+
+    /// Front end and scorer over `len` zeros (a bridged gap; the watchdog does not
+    /// judge them).
+    fn process_zeros(&mut self, len: usize, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
+        let k = match self.front.process(&self.zeros[..len], &mut self.z) {
+            Ok(k) => k,
+            Err(e) => return Err(self.fatal(Fault::Processing, e.into(), out)),
+        };
+        self.watchdog.skip_analytic(k as u64);
+        self.score(0, k, out)
+    }
+
+    /// The scorer over `self.z[i..i + n]`, and the windows it finishes.
+    fn score(&mut self, i: usize, n: usize, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
+        let m = match self.scorer.process(&self.z[i..i + n], &mut self.probs) {
+            Ok(m) => m,
+            Err(e) => return Err(self.fatal(Fault::Processing, e.into(), out)),
+        };
+        for j in 0..m {
+            let score = self.probs[j];
+            if let Err(e) = self.window_scored(score, out) {
+                return Err(self.fatal(Fault::Processing, e, out));
+            }
+        }
+        Ok(())
+    }
+
+    /// Zero-fills `gap` lost samples so the time base stays true.
+    fn bridge(&mut self, gap: u64, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
+        let mut left = gap;
+        while left > 0 {
+            let n = usize::try_from(left)
+                .unwrap_or(usize::MAX)
+                .min(self.zeros.len());
+            self.process_zeros(n, out)?;
+            left -= n as u64;
+        }
+        self.stats.dropped += gap;
+        self.stats.samples += gap;
+        Ok(())
+    }
+
+    fn recorder_error<E: lsw_hw::Error>(
+        &mut self,
+        e: &E,
+        out: &mut impl FnMut(Output<'_>),
+    ) -> Result<Step> {
+        let kind = e.kind();
+        let at = self.next_sample;
+        match kind {
+            ErrorKind::Timeout => {
+                self.fault(Fault::Stall, at, out);
+            }
+            ErrorKind::Overrun | ErrorKind::Dropout => {
+                self.fault(Fault::DroppedBlocks, at, out);
+            }
+            _ => {
+                let fault = if kind == ErrorKind::Disconnected {
+                    Fault::Disconnect
+                } else {
+                    Fault::Recorder
+                };
+                let err = RuntimeError::Recorder {
+                    kind,
+                    message: e.to_string(),
+                };
+                return Err(self.fatal(fault, err, out));
+            }
+        }
+        self.tell_sink(self.stream_time(at))?;
+        Ok(Step::Missed)
     }
 
     fn window_scored(&mut self, score: f32, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
@@ -332,31 +608,49 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let Some((d, ev)) = self.detector.step(score)? else {
             return Ok(());
         };
+        let start = end - (self.span_windows * self.window) as i64;
         let decision = DecisionInfo {
             index: self.stats.decisions,
             window: j,
-            start_sample: u64::try_from(end - (self.span_windows * self.window) as i64)
-                .unwrap_or(0),
+            start_sample: u64::try_from(start).unwrap_or(0),
             end: w.end,
             mean: d.mean,
             positive: d.positive,
         };
         self.stats.decisions += 1;
         out(Output::Decision(&decision));
-        let change = match (self.state, ev.map(|e| e.kind)) {
-            (State::Stop(Reason::Starting), _) if d.positive => {
-                Some((EventKind::Stop, Reason::Obstacle))
-            }
-            (State::Stop(Reason::Starting), _) => Some((EventKind::Clear, Reason::Starting)),
-            (_, Some(EventKind::Stop)) => Some((EventKind::Stop, Reason::Obstacle)),
-            (_, Some(EventKind::Clear)) => Some((EventKind::Clear, Reason::Obstacle)),
-            (_, None) => None,
+        // what the detector alone says
+        self.obstacle = match (self.obstacle, ev.map(|e| e.kind)) {
+            (State::Stop(Reason::Starting), _) if d.positive => State::Stop(Reason::Obstacle),
+            (State::Stop(Reason::Starting), _) => State::Clear,
+            (_, Some(EventKind::Stop)) => State::Stop(Reason::Obstacle),
+            (_, Some(EventKind::Clear)) => State::Clear,
+            (s, None) => s,
         };
-        if let Some((kind, reason)) = change {
-            self.state = match kind {
-                EventKind::Stop => State::Stop(reason),
-                EventKind::Clear => State::Clear,
+        // a fault holds until its hold has run out and this decision saw no faulty sample
+        let target = match self.watchdog.latched() {
+            Some(f) => {
+                let input_start = start - self.context as i64 + self.window as i64;
+                let clean = input_start >= self.watchdog.fault_end() as i64;
+                if self.watchdog.holding(w.end.sample).is_some() || !clean {
+                    State::Stop(Reason::Fault(f))
+                } else if self.obstacle == State::Clear && d.positive {
+                    // the detector's hold keeps it clear, but this decision is positive
+                    State::Stop(Reason::Fault(f))
+                } else {
+                    self.watchdog.release();
+                    self.obstacle
+                }
+            }
+            None => self.obstacle,
+        };
+        if target != self.state {
+            let (kind, reason) = match (target, self.state) {
+                (State::Stop(r), _) => (EventKind::Stop, r),
+                (State::Clear, State::Stop(r)) => (EventKind::Clear, r),
+                (State::Clear, State::Clear) => return Ok(()),
             };
+            self.state = target;
             match kind {
                 EventKind::Stop => self.stats.stops += 1,
                 EventKind::Clear => self.stats.clears += 1,
@@ -384,8 +678,30 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         })
     }
 
-    /// Enters `Stop(Fault(f))`, reports it, tells the sink, and gives back `err`.
-    fn fault(
+    /// Records a fault whose faulty samples end at `at`; enters `Stop(Fault(f))` with
+    /// an event unless a fault stop is latched already. Returns whether it did.
+    fn fault(&mut self, f: Fault, at: u64, out: &mut impl FnMut(Output<'_>)) -> bool {
+        if !self.watchdog.report(f, at) {
+            return false;
+        }
+        let reason = Reason::Fault(f);
+        self.state = State::Stop(reason);
+        self.stats.stops += 1;
+        self.stats.fault_stops += 1;
+        let e = Event {
+            kind: EventKind::Stop,
+            reason,
+            at: self.stream_time(at),
+            score: f64::NAN,
+            decision: None,
+        };
+        out(Output::Event(&e));
+        true
+    }
+
+    /// A fault the stream cannot go on from: stops (with an event if the reason is
+    /// new), tells the sink, ends the stream and gives back `err`.
+    fn fatal(
         &mut self,
         f: Fault,
         err: RuntimeError,
@@ -393,13 +709,12 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     ) -> RuntimeError {
         self.ended = true;
         let reason = Reason::Fault(f);
-        let at = StreamTime {
-            sample: self.stats.samples,
-            sample_rate: self.sample_rate,
-        };
+        let at = self.stream_time(self.next_sample.max(self.stats.samples));
         if self.state != State::Stop(reason) {
+            self.watchdog.report(f, at.sample);
             self.state = State::Stop(reason);
             self.stats.stops += 1;
+            self.stats.fault_stops += 1;
             let e = Event {
                 kind: EventKind::Stop,
                 reason,
@@ -415,7 +730,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         err
     }
 
-    fn end(&mut self) -> Result<Option<BlockInfo>> {
+    fn end(&mut self) -> Result<()> {
         if self.stats.samples == 0 {
             return Err(RuntimeError::Empty(
                 "the stream ended before its first sample: nothing was monitored".into(),
@@ -429,6 +744,6 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                 self.stats.samples
             )));
         }
-        Ok(None)
+        Ok(())
     }
 }

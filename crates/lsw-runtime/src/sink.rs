@@ -99,9 +99,9 @@ impl<W: Write> JsonLines<W> {
             .out
             .write_all(self.line.as_bytes())
             .and_then(|()| self.out.flush());
-        res.map_err(|source| RuntimeError::Io {
+        res.map_err(|cause| RuntimeError::Io {
             path: "<event stream>".into(),
-            source,
+            cause,
         })?;
         self.written += 1;
         Ok(())

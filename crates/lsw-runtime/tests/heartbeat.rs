@@ -843,7 +843,7 @@ fn socket_errors_are_classified() {
     let e = HeartbeatError::Io {
         op: "send",
         addr: any_port(),
-        source: std::io::Error::from(std::io::ErrorKind::ConnectionRefused),
+        cause: std::io::Error::from(std::io::ErrorKind::ConnectionRefused),
     };
     assert_eq!(e.kind(), ErrorKind::Disconnected);
     assert_eq!(lsw_hw::Error::kind(&e), ErrorKind::Disconnected);

@@ -11,8 +11,8 @@ use lsw_dsp::frontend::FrontEndConfig;
 use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Fault as HwFault, MemoryRecorder, Recorder};
 use lsw_nn::{CnnConfig, CnnModel, Device, FeatureSeries, TrainingMeta};
 use lsw_runtime::{
-    offline, CallbackSink, DetectorInfo, EventKind, Model, NullSink, Output, Pipeline,
-    PipelineConfig, Reason, RuntimeError, State, StopCommand, ThresholdSource,
+    offline, CallbackSink, DetectorInfo, EventKind, Fault, ManualClock, Model, NullSink, Output,
+    Pipeline, PipelineConfig, Reason, RuntimeError, State, StopCommand, ThresholdSource,
 };
 use proptest::prelude::*;
 
@@ -155,7 +155,9 @@ fn the_sink_hears_the_state_after_every_block() {
         StopCommand::Stop { reason, at } => heard.push((true, reason.message.to_string(), at)),
         StopCommand::Clear { at } => heard.push((false, String::new(), at)),
     });
-    let mut p = Pipeline::new(rec, &model, &config(480), sink).unwrap();
+    let mut p = Pipeline::new(rec, &model, &config(480), sink)
+        .unwrap()
+        .with_clock(ManualClock::new());
     let mut clear_at = None;
     let stats = p
         .run(&mut |o| {
@@ -178,51 +180,99 @@ fn the_sink_hears_the_state_after_every_block() {
 }
 
 #[test]
-fn recorder_faults_stop_the_sink_and_return_the_error() {
+fn a_lost_device_stops_the_sink_and_returns_the_error() {
     let model = tiny_model(1.0, 7);
-    for (fault, want) in [
-        (HwFault::Fail(ErrorKind::Disconnected), "fault:recorder"),
-        (HwFault::Drop(100), "fault:dropped-blocks"),
-    ] {
-        let rec = MemoryRecorder::new(signal(FS as usize, 5), FS, 960)
-            .unwrap()
-            .with_fault(3, fault)
-            .unwrap();
-        let mut last: Option<String> = None;
-        let sink = CallbackSink(|c: StopCommand<'_>| {
-            last = match c {
-                StopCommand::Stop { reason, .. } => Some(reason.message.to_string()),
-                StopCommand::Clear { .. } => None,
-            }
-        });
-        let mut p = Pipeline::new(rec, &model, &config(960), sink).unwrap();
-        let mut events = Vec::new();
-        let err = p
-            .run(&mut |o| {
-                if let Output::Event(e) = o {
-                    events.push(*e);
-                }
-            })
-            .unwrap_err();
-        assert_eq!(
-            p.state(),
-            State::Stop(Reason::Fault(match want {
-                "fault:recorder" => lsw_runtime::Fault::Recorder,
-                _ => lsw_runtime::Fault::DroppedBlocks,
-            }))
-        );
-        drop(p);
-        assert_eq!(last.as_deref(), Some(want));
-        assert_eq!(events.last().unwrap().reason.as_str(), want);
-        match want {
-            "fault:recorder" => assert!(matches!(err, RuntimeError::Recorder { .. })),
-            _ => assert!(matches!(err, RuntimeError::Dropped { dropped: 100, .. })),
+    let rec = MemoryRecorder::new(signal(FS as usize, 5), FS, 960)
+        .unwrap()
+        .with_fault(3, HwFault::Fail(ErrorKind::Disconnected))
+        .unwrap();
+    let mut last: Option<String> = None;
+    let sink = CallbackSink(|c: StopCommand<'_>| {
+        last = match c {
+            StopCommand::Stop { reason, .. } => Some(reason.message.to_string()),
+            StopCommand::Clear { .. } => None,
         }
-    }
+    });
+    let mut p = Pipeline::new(rec, &model, &config(960), sink)
+        .unwrap()
+        .with_clock(ManualClock::new());
+    let mut events = Vec::new();
+    let err = p
+        .run(&mut |o| {
+            if let Output::Event(e) = o {
+                events.push(*e);
+            }
+        })
+        .unwrap_err();
+    assert_eq!(p.state(), State::Stop(Reason::Fault(Fault::Disconnect)));
+    drop(p);
+    assert_eq!(last.as_deref(), Some("fault:disconnect"));
+    assert_eq!(events.last().unwrap().reason.as_str(), "fault:disconnect");
+    assert!(matches!(err, RuntimeError::Recorder { .. }));
+}
+
+#[test]
+fn dropped_samples_are_a_latched_fault_and_the_gap_is_bridged() {
+    let model = tiny_model(1.0, 7);
+    let x = signal(FS as usize * 3, 5);
+    let rec = MemoryRecorder::new(x.clone(), FS, 960)
+        .unwrap()
+        .with_fault(3, HwFault::Drop(100))
+        .unwrap();
+    let mut p = Pipeline::new(rec, &model, &config(960), NullSink)
+        .unwrap()
+        .with_clock(ManualClock::new());
+    let mut events = Vec::new();
+    let mut windows = 0u64;
+    let stats = p
+        .run(&mut |o| match o {
+            Output::Event(e) => events.push(*e),
+            Output::Window(_) => windows += 1,
+            Output::Decision(_) => {}
+        })
+        .unwrap();
+    assert_eq!(stats.dropped, 100);
+    // the time base counts the lost samples: as many windows as without the loss
+    let whole = offline::run_samples(x, FS, &model, &config(960)).unwrap();
+    assert_eq!(windows, whole.windows.len() as u64);
+    let stop = events
+        .iter()
+        .find(|e| e.reason == Reason::Fault(Fault::DroppedBlocks))
+        .expect("a dropped-blocks stop");
+    assert_eq!(stop.kind, EventKind::Stop);
+    assert_eq!(
+        stop.at.sample,
+        3 * 960 + 100,
+        "at the first sample after the gap"
+    );
+    // latched: the clear comes after 0.5 s of healthy signal and a clean decision
+    let clear = events
+        .iter()
+        .find(|e| e.kind == EventKind::Clear && e.at > stop.at)
+        .expect("a clear after the fault");
+    assert_eq!(clear.reason, Reason::Fault(Fault::DroppedBlocks));
+    let hold = (0.5 * f64::from(FS)) as u64;
+    assert!(clear.at.sample >= stop.at.sample + hold, "{clear:?}");
+    let d = clear.decision.unwrap();
+    assert!(
+        d.start_sample + 96 >= 960 + stop.at.sample,
+        "its input is after the gap"
+    );
+    // a gap longer than the bridge ends the stream
+    let rec = MemoryRecorder::new(signal(FS as usize * 3, 5), FS, 960)
+        .unwrap()
+        .with_fault(3, HwFault::Drop(u64::from(FS) + 1))
+        .unwrap();
+    let mut p = Pipeline::new(rec, &model, &config(960), NullSink)
+        .unwrap()
+        .with_clock(ManualClock::new());
+    let err = p.run(&mut |_| {}).unwrap_err();
+    assert!(matches!(err, RuntimeError::Dropped { .. }), "{err}");
+    assert_eq!(p.state(), State::Stop(Reason::Fault(Fault::DroppedBlocks)));
 }
 
 /// A recorder that delivers a NaN in its third block.
-struct NanRecorder(u64);
+struct NanRecorder(u64, Vec<f32>);
 impl ErrorType for NanRecorder {
     type Error = Infallible;
 }
@@ -233,32 +283,53 @@ impl Recorder for NanRecorder {
     fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo, Infallible> {
         let seq = self.0;
         self.0 += 1;
-        buf.fill(0.1);
+        let first = seq as usize * buf.len();
+        if first + buf.len() > self.1.len() {
+            return Ok(BlockInfo {
+                sample_rate: FS,
+                sequence: seq,
+                first_sample: first as u64,
+                ..BlockInfo::default()
+            });
+        }
+        buf.copy_from_slice(&self.1[first..first + buf.len()]);
         if seq == 2 {
             buf[7] = f32::NAN;
         }
         Ok(BlockInfo {
             sample_rate: FS,
             sequence: seq,
-            first_sample: seq * buf.len() as u64,
+            first_sample: first as u64,
             len: buf.len(),
-            timestamp: BlockInfo::clock_time(seq * buf.len() as u64, FS),
+            timestamp: BlockInfo::clock_time(first as u64, FS),
             dropped: 0,
         })
     }
 }
 
 #[test]
-fn non_finite_samples_are_a_processing_fault() {
+fn non_finite_samples_are_a_latched_fault_and_are_zeroed() {
     let model = tiny_model(1.0, 8);
-    let mut p = Pipeline::new(NanRecorder(0), &model, &config(100), NullSink).unwrap();
-    let err = p.run(&mut |_| {}).unwrap_err();
-    assert!(matches!(err, RuntimeError::Dsp(_)), "{err}");
-    assert_eq!(
-        p.state(),
-        State::Stop(Reason::Fault(lsw_runtime::Fault::Processing))
-    );
-    assert_eq!(p.stats().samples, 200, "the bad block is not consumed");
+    let rec = NanRecorder(0, signal(FS as usize * 2, 3));
+    let mut p = Pipeline::new(rec, &model, &config(100), NullSink)
+        .unwrap()
+        .with_clock(ManualClock::new());
+    let mut events = Vec::new();
+    let stats = p
+        .run(&mut |o| {
+            if let Output::Event(e) = o {
+                events.push(*e);
+            }
+        })
+        .unwrap();
+    assert_eq!(stats.samples, u64::from(FS) * 2, "every sample is consumed");
+    let stop = events
+        .iter()
+        .find(|e| e.reason == Reason::Fault(Fault::NonFinite))
+        .unwrap();
+    // sample 207 lies in the 48-sample check chunk [192, 240)
+    assert_eq!(stop.at.sample, 240);
+    assert_eq!(p.fault_counts().non_finite, 1);
 }
 
 #[test]

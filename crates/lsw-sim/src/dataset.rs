@@ -92,34 +92,38 @@ pub fn recording_meta(sim: &Simulator, spec: &TrialSpec, rec: &SimRecording) -> 
 
 /// The obstacle track of a recording as dataset track points (distances clamped at 0
 /// during contact); `None` without an obstacle.
+///
+/// Only rows the dataset format accepts are kept (finite times `>= 0`, strictly
+/// increasing, with a finite distance): the simulator's track always qualifies, and
+/// a hand-edited [`SimRecording`] cannot smuggle a NaN, an infinity or an unordered
+/// time into a dataset (which [`DatasetWriter::add`] would refuse anyway).
 pub fn track_points(rec: &SimRecording) -> Option<Vec<TrackPoint>> {
     let t = &rec.track;
     t.obstacle_distance_m.first().copied().flatten()?;
-    Some(
-        t.time_s
-            .iter()
-            .zip(&t.obstacle_distance_m)
-            .map(|(time_s, d)| TrackPoint {
-                time_s: *time_s,
-                distance_m: d.unwrap_or(f64::INFINITY).max(0.0),
-            })
-            .collect(),
-    )
+    let mut out: Vec<TrackPoint> = Vec::with_capacity(t.time_s.len());
+    for (&time_s, d) in t.time_s.iter().zip(&t.obstacle_distance_m) {
+        let Some(d) = d.filter(|d| d.is_finite()) else {
+            continue;
+        };
+        let later = out.last().is_none_or(|p| time_s > p.time_s);
+        if time_s.is_finite() && time_s >= 0.0 && later {
+            out.push(TrackPoint {
+                time_s,
+                distance_m: d.max(0.0),
+            });
+        }
+    }
+    (!out.is_empty()).then_some(out)
 }
 
-/// Simulates every recording of `specs` and writes them as a dataset into `out`;
-/// `progress(done, total)` is called after each recording.
-///
-/// # Errors
-/// Any error of [`Simulator::simulate_recording`]; [`SimError::Hw`] when writing fails;
-/// [`SimError::Io`] for `simulation.json`.
-pub fn write_specs(
+/// Simulates every recording of `specs` into `w`; `progress(done, total)` is called
+/// after each recording.
+fn simulate_into(
     sim: &Simulator,
     specs: &[TrialSpec],
-    out: impl AsRef<Path>,
+    w: &mut DatasetWriter,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Dataset> {
-    let mut w = DatasetWriter::create(out.as_ref())?;
+) -> Result<()> {
     for (i, spec) in specs.iter().enumerate() {
         let rec = sim.simulate_recording(spec)?;
         let meta = recording_meta(sim, spec, &rec);
@@ -127,14 +131,40 @@ pub fn write_specs(
         w.add(meta, &rec.samples, track.as_deref())?;
         progress(i + 1, specs.len());
     }
+    Ok(())
+}
+
+/// Simulates every recording of `specs` and writes them as a dataset into `out`;
+/// `progress(done, total)` is called after each recording.
+///
+/// Interruption-safe as [`DatasetWriter`] is: a dataset already in `out` stops being
+/// one (its manifest is removed) before the first new file is written, and the new
+/// manifest is written last, so a run killed half-way leaves a folder that
+/// [`Dataset::open`] refuses, never recordings of two runs under one manifest.
+///
+/// # Errors
+/// Any error of [`Simulator::simulate_recording`]; [`SimError::Hw`] when writing fails.
+pub fn write_specs(
+    sim: &Simulator,
+    specs: &[TrialSpec],
+    out: impl AsRef<Path>,
+    progress: impl FnMut(usize, usize),
+) -> Result<Dataset> {
+    let mut w = DatasetWriter::create(out.as_ref())?;
+    simulate_into(sim, specs, &mut w, progress)?;
     Ok(w.finish()?)
 }
 
 /// Simulates `scenario` with `seed` and writes the dataset into `out`, with
 /// `simulation.json` (seed, scenario, options, config) beside the manifest.
 ///
+/// Interruption-safe as [`write_specs`]; `simulation.json` is written after the
+/// recordings and before the manifest, so it always describes the recordings of the
+/// manifest next to it.
+///
 /// # Errors
-/// Any error of [`scenario_trials`] or [`write_specs`].
+/// Any error of [`scenario_trials`] or [`write_specs`]; [`SimError::Io`] if
+/// `simulation.json` cannot be serialised.
 pub fn write_dataset(
     cfg: &SimConfig,
     scenario: Scenario,
@@ -146,7 +176,8 @@ pub fn write_dataset(
     let sim = Simulator::new(cfg.clone(), seed)?;
     let specs = scenario_trials(cfg, scenario, seed, opt)?;
     let out = out.as_ref();
-    let ds = write_specs(&sim, &specs, out, progress)?;
+    let mut w = DatasetWriter::create(out)?;
+    simulate_into(&sim, &specs, &mut w, progress)?;
     let record = SimulationRecord {
         generator: "lsw-sim",
         version: env!("CARGO_PKG_VERSION"),
@@ -155,14 +186,10 @@ pub fn write_dataset(
         options: opt,
         config: cfg,
     };
-    let path = out.join(SIMULATION_FILE);
     let text = serde_json::to_string_pretty(&record).map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        source: std::io::Error::other(e),
+        path: out.join(SIMULATION_FILE).display().to_string(),
+        cause: std::io::Error::other(e),
     })?;
-    std::fs::write(&path, text + "\n").map_err(|e| SimError::Io {
-        path: path.display().to_string(),
-        source: e,
-    })?;
-    Ok(ds)
+    w.add_file(SIMULATION_FILE, (text + "\n").as_bytes())?;
+    Ok(w.finish()?)
 }

@@ -8,6 +8,10 @@ use thiserror::Error;
 /// unknown object, a carrier above the Nyquist frequency, ...) are reported when a
 /// [`crate::Simulator`] is built or a recording is requested, never as a panic or as a
 /// silently wrong recording.
+///
+/// Every message is complete on its own: a variant that wraps another error
+/// ([`SimError::Hw`], [`SimError::Io`]) includes its text and does not also return it
+/// from [`std::error::Error::source`], so a chain printer shows each cause once.
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum SimError {
@@ -64,18 +68,26 @@ pub enum SimError {
         /// What is wrong with it.
         reason: String,
     },
-    /// Writing a dataset or a file failed in `lsw-hw`.
+    /// Writing a dataset or a file failed in `lsw-hw` (converted by `?` through
+    /// `From`; the message includes the `lsw-hw` error's).
     #[error("hardware / dataset I/O: {0}")]
-    Hw(#[from] lsw_hw::HwError),
+    Hw(lsw_hw::HwError),
     /// A file-system operation failed.
-    #[error("I/O error on {path}: {source}")]
+    #[error("I/O error on {path}: {cause}")]
     Io {
         /// The path involved.
         path: String,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying error (its text is part of this error's message).
+        cause: std::io::Error,
     },
+}
+
+/// Wraps an `lsw-hw` error as [`SimError::Hw`] (written by hand rather than with
+/// `#[from]`, which would also make it the `source()`).
+impl From<lsw_hw::HwError> for SimError {
+    fn from(e: lsw_hw::HwError) -> Self {
+        SimError::Hw(e)
+    }
 }
 
 /// `Result` with [`SimError`].

@@ -98,12 +98,16 @@ impl TrialSpec {
     /// Checks the spec against the config.
     ///
     /// # Errors
-    /// [`SimError::InvalidParameter`] for a non-positive duration or height, or an
-    /// obstacle position far off the link; [`SimError::AboveNyquist`] for an
-    /// excitation above half the sample rate; [`SimError::UnknownObject`] /
-    /// [`SimError::UnknownMaterial`] for names not in the catalogue.
+    /// [`SimError::InvalidParameter`] for a non-positive duration or height, day 0
+    /// (days are 1-based), or an obstacle position far off the link;
+    /// [`SimError::AboveNyquist`] for an excitation above half the sample rate;
+    /// [`SimError::UnknownObject`] / [`SimError::UnknownMaterial`] for names not in
+    /// the catalogue.
     pub fn validate(&self, cfg: &SimConfig) -> Result<()> {
         check_range("duration_s", self.duration_s, 1e-3, 3600.0)?;
+        if self.day == 0 {
+            return Err(SimError::invalid("day", 0.0, "days are 1-based"));
+        }
         match self.excitation {
             Excitation::Tone { freq_hz } => {
                 check_range("excitation.freq_hz", freq_hz, 1.0, 1e6)?;

@@ -106,6 +106,8 @@ use crate::util;
 
 /// Samples per processing chunk (and progress step).
 const CHUNK: usize = 1 << 16;
+/// Longest `--block`, samples (1 s at 96 kHz).
+const MAX_BLOCK: usize = 96_000;
 /// Fewest samples analysed after `--skip`.
 pub const MIN_ANALYSED_SAMPLES: usize = 4096;
 /// Longest Welch segment of the SNR measure.
@@ -172,7 +174,7 @@ pub struct Args {
     pub input: PathBuf,
 
     /// Carrier frequency, Hz (the paper's 19000 on the arm; 20000 on the aluminium
-    /// pipe). With the band it must lie strictly inside (0, fs/2).
+    /// pipe). (0, 1e7]; with the band it must lie strictly inside (0, fs/2).
     #[arg(
         long,
         value_name = "HZ",
@@ -233,7 +235,7 @@ pub struct Args {
     /// Envelope block, samples: the envelope is averaged per block before the CUSUM
     /// (and it is the FFT length with --analytic block); the paper's L = 300 (3.125 ms
     /// at 96 kHz). 1..=96000.
-    #[arg(long, value_name = "L", default_value_t = 300)]
+    #[arg(long, value_name = "L", default_value_t = 300, value_parser = util::parse_size)]
     pub block: usize,
 
     /// Analytic signal: stream (FIR Hilbert, no block edges) or block (the paper's FFT
@@ -241,8 +243,8 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Analytic::Stream)]
     pub analytic: Analytic,
 
-    /// Half-width of the carrier region of the SNR measure, Hz; below half the
-    /// bandwidth. Default 200.
+    /// Half-width of the carrier region of the SNR measure, Hz: (0, bandwidth/2).
+    /// Default 200.
     #[arg(
         long,
         value_name = "HZ",
@@ -266,7 +268,7 @@ pub struct Args {
 
     /// Threads (default, or 0: all cores; at most 256): the PSD runs beside the
     /// envelope when more than one.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
 }
 
@@ -312,7 +314,7 @@ pub fn run(args: Args) -> Result<()> {
     let threads = util::threads(args.threads)?;
     if !(args.carrier.is_finite() && args.carrier > 0.0 && args.carrier <= 1.0e7) {
         bail!(
-            "--carrier {}: must be positive (and at most 1e7 Hz)",
+            "--carrier {}: must be above 0 and at most 10000000 Hz",
             args.carrier
         );
     }
@@ -321,12 +323,7 @@ pub fn run(args: Args) -> Result<()> {
     check_flag("--baseline", args.baseline, 0.001, 3600.0)?;
     check_flag("--cusum-threshold", args.cusum_threshold, 0.0, 1000.0)?;
     check_flag("--cusum-drift", args.cusum_drift, 0.0, 1000.0)?;
-    if !(1..=96_000).contains(&args.block) {
-        bail!(
-            "--block {}: must be between 1 and 96000 samples",
-            args.block
-        );
-    }
+    util::check_count("--block", args.block, 1, MAX_BLOCK, " samples")?;
     if !(args.snr_guard.is_finite()
         && args.snr_guard > 0.0
         && args.snr_guard < args.bandwidth / 2.0)
@@ -339,6 +336,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     if let Some(p) = &args.plot {
         check_png_path("--plot", p)?;
+        util::check_not_input("--plot", p, &[("the recording", &args.input)])?;
+        util::check_out_parent("--plot", p)?;
     }
 
     let (x, fs) = read_recording(&args.input)?;

@@ -21,14 +21,15 @@ pub struct Args {
     /// Time the network of this model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: Option<PathBuf>,
-    /// CPU threads.
-    #[arg(long, default_value_t = 1)]
+    /// CPU threads, 1..=256 (0 counts as 1).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = util::parse_size)]
     pub threads: usize,
-    /// Windows per forward pass.
-    #[arg(long, default_value_t = 1)]
+    /// Windows per forward pass, 1..=1024, and at most 65536 / the network's channels
+    /// (256 for the paper's network): the activations stay within about 2 GB.
+    #[arg(long, value_name = "B", default_value_t = 1, value_parser = util::parse_size)]
     pub batch: usize,
-    /// Seconds of timed forward passes (after one second of warm-up).
-    #[arg(long, default_value_t = 3.0)]
+    /// Seconds of timed forward passes (after one second of warm-up), (0, 600].
+    #[arg(long, value_name = "S", default_value_t = 3.0)]
     pub seconds: f64,
     /// Print one JSON object on stdout.
     #[arg(long)]
@@ -52,21 +53,46 @@ pub fn flops_per_window(cfg: &CnnConfig) -> Result<f64> {
     Ok(flops)
 }
 
+/// Most windows per forward pass.
+pub const MAX_BATCH: usize = 1024;
+/// Most windows × channels per forward pass (the activations grow with both: about
+/// 22 kB per window and channel, so at most about 1.5 GB).
+pub const MAX_BATCH_CHANNELS: usize = 65_536;
+/// Longest `--seconds`.
+const MAX_SECONDS: f64 = 600.0;
+
+/// Fails when `batch` windows of a network with `channels` channels exceed
+/// [`MAX_BATCH_CHANNELS`].
+fn check_batch_channels(batch: usize, channels: usize) -> Result<()> {
+    let most = (MAX_BATCH_CHANNELS / channels.max(1)).clamp(1, MAX_BATCH);
+    if batch > most {
+        bail!(
+            "--batch {batch}: must be between 1 and {most} for a network of {channels} channels (batch × channels at most {MAX_BATCH_CHANNELS})"
+        );
+    }
+    Ok(())
+}
+
 /// Runs `aurasense bench`.
 pub fn run(a: Args) -> Result<()> {
-    if !(1..=4096).contains(&a.batch) {
-        bail!("--batch {}: must lie in 1..=4096", a.batch);
+    util::check_count("--batch", a.batch, 1, MAX_BATCH, " windows")?;
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= MAX_SECONDS) {
+        bail!(
+            "--seconds {}: must be above 0 and at most {MAX_SECONDS} s",
+            a.seconds
+        );
     }
-    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 600.0) {
-        bail!("--seconds {}: must lie in (0, 600]", a.seconds);
+    let threads = util::check_count("--threads", a.threads.max(1), 1, util::MAX_THREADS, "")?;
+    if let (Some(p), None) = (&a.preset, &a.model) {
+        check_batch_channels(a.batch, p.cnn().channels)?;
     }
-    let threads = util::threads(Some(a.threads.max(1)))?;
     lsw_nn::set_cpu_threads(threads);
     let model = match (&a.preset, &a.model) {
         (Some(p), None) => CnnModel::new(&p.cnn(), 1, &Device::Cpu)?,
         (None, Some(dir)) => lsw_runtime::Model::load(dir)?.cnn().clone(),
         _ => bail!("give --preset paper|fast or --model MODEL_DIR"),
     };
+    check_batch_channels(a.batch, model.config().channels)?;
     let wl = model.window_len();
     let mut state = 0x9e37_79b9_7f4a_7c15u64;
     let windows: Vec<f32> = (0..wl * a.batch)

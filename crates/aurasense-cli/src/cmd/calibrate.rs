@@ -3,8 +3,15 @@
 //!
 //! ```text
 //! aurasense calibrate --sweep SWEEP.wav --noise NOISE.wav [--band-min HZ] [--band-max HZ]
-//!     [--segment N] [--plot OUT.png] [--json] [--no-progress] [--threads N]
+//!     [--segment N] [--plot OUT.png] [--healthy HEALTHY.wav ...] [--watchdog-out W.json]
+//!     [--json] [--no-progress] [--threads N]
 //! ```
+//!
+//! With `--healthy`, it also calibrates the pipeline's signal-health watchdog from
+//! healthy recordings at the chosen carrier (lsw-runtime's `WatchdogCalibrator`: the
+//! carrier band, disconnect level, DC band and clipping count, from 5 ms chunks) and
+//! reports the statistics and thresholds; `--watchdog-out` writes them as a
+//! `watchdog.json` for a model folder.
 //!
 //! # How the carrier is chosen
 //!
@@ -84,7 +91,14 @@ response_rel_db (sweep PSD re its maximum in the band), band_median_snr_db, marg
 (snr_db - band_median_snr_db), usable_band_hz [lo, hi] (contiguous bins within 3 dB of the
 choice), runner_ups [{frequency_hz, snr_db, below_best_db}] (the best other local maxima, at
 least --separation apart), paper_carrier {frequency_hz, snr_db, below_best_db} (the bin
-nearest 19 kHz, null outside the band), plot (the PNG path or null).
+nearest 19 kHz, null outside the band), plot (the PNG path or null), watchdog (with
+--healthy: {files, duration_s, stats {chunks, carrier_rms_min, carrier_rms_max, raw_std_min,
+dc_mean, dc_dev_max, clipped_max, peak}, config (the WatchdogConfig), written_to}, else null).
+
+Watchdog calibration (--healthy): 5 ms chunks of the healthy recordings through the model's
+front end at the chosen carrier; the carrier band runs from a quarter of the lowest chunk RMS
+of |z| to four times the highest, disconnect at a thousandth of the lowest raw deviation, the
+DC band three times the largest healthy deviation (at least 0.01 full scale).
 
 Errors (exit 1, one line): a missing, unreadable or non-WAV file, different sample rates, a
 band above half the sample rate, a recording shorter than --segment, empty or all-silent, a
@@ -105,27 +119,27 @@ pub struct Args {
     pub noise: PathBuf,
 
     /// Lowest candidate carrier, Hz (default 15000: above the robot's mechanical
-    /// noise).
+    /// noise). 0..=1e7, below --band-max.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true, default_value_t = DEFAULT_CARRIER_BAND.0)]
     pub band_min: f64,
 
     /// Highest candidate carrier, Hz (default 25000: clear of the 30 kHz electrical
-    /// line); at most half the sample rate.
+    /// line). 0..=1e7, above --band-min and at most half the sample rate.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true, default_value_t = DEFAULT_CARRIER_BAND.1)]
     pub band_max: f64,
 
     /// Welch segment length, samples (default 4096, lsw-dsp's: 23.4 Hz bins at
     /// 96 kHz). 64..=1048576 and at most the shorter recording.
-    #[arg(long, value_name = "N", default_value_t = lsw_dsp::spectra::DEFAULT_SEGMENT_LEN)]
+    #[arg(long, value_name = "N", default_value_t = lsw_dsp::spectra::DEFAULT_SEGMENT_LEN, value_parser = util::parse_size)]
     pub segment: usize,
 
     /// How many runner-ups to report (the best other local maxima of the SNR).
     /// 0..=50, default 5.
-    #[arg(long, value_name = "K", default_value_t = 5)]
+    #[arg(long, value_name = "K", default_value_t = 5, value_parser = util::parse_size)]
     pub runner_ups: usize,
 
     /// Least distance between the choice and the runner-ups, and between runner-ups,
-    /// Hz (default 500).
+    /// Hz (default 500). 0..=1e6.
     #[arg(
         long,
         value_name = "HZ",
@@ -138,6 +152,18 @@ pub struct Args {
     #[arg(long, value_name = "OUT.png")]
     pub plot: Option<PathBuf>,
 
+    /// A healthy recording (repeatable): mono WAV at the sweep's rate, carrier on at
+    /// the chosen frequency, arm moving as in operation, nothing near. Calibrates the
+    /// pipeline's signal-health watchdog (carrier band, disconnect, DC, clipping) from
+    /// it; the report gains a `watchdog` object.
+    #[arg(long, value_name = "HEALTHY.wav")]
+    pub healthy: Vec<PathBuf>,
+
+    /// Write the calibrated watchdog (lsw-runtime's WatchdogConfig, JSON) here, e.g.
+    /// as MODEL_DIR/watchdog.json. Needs --healthy.
+    #[arg(long, value_name = "OUT.json")]
+    pub watchdog_out: Option<PathBuf>,
+
     /// Print exactly one JSON object on stdout (keys listed under --help) instead of the
     /// summary.
     #[arg(long)]
@@ -149,7 +175,7 @@ pub struct Args {
 
     /// Threads (default, or 0: all cores; at most 256): the two PSDs run in parallel
     /// when more than one.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
 }
 
@@ -186,6 +212,18 @@ struct Report {
     runner_ups: Vec<Candidate>,
     paper_carrier: Option<Candidate>,
     plot: Option<String>,
+    watchdog: Option<WatchdogReport>,
+}
+
+/// The `watchdog` object: what the healthy recordings looked like in 5 ms chunks, and
+/// the thresholds they give.
+#[derive(Debug, Serialize)]
+struct WatchdogReport {
+    files: Vec<String>,
+    duration_s: f64,
+    stats: lsw_runtime::HealthStats,
+    config: lsw_runtime::WatchdogConfig,
+    written_to: Option<String>,
 }
 
 fn db(v: f64) -> f64 {
@@ -205,18 +243,27 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let (smin, smax) = SEGMENT_RANGE;
-    if !(smin..=smax).contains(&args.segment) {
-        bail!(
-            "--segment {}: must be between {smin} and {smax}",
-            args.segment
-        );
-    }
-    if args.runner_ups > MAX_RUNNER_UPS {
-        bail!("--runner-ups {}: at most {MAX_RUNNER_UPS}", args.runner_ups);
-    }
+    util::check_count("--segment", args.segment, smin, smax, " samples")?;
+    util::check_count("--runner-ups", args.runner_ups, 0, MAX_RUNNER_UPS, "")?;
     check_flag("--separation", args.separation, 0.0, 1.0e6)?;
+    if args.watchdog_out.is_some() && args.healthy.is_empty() {
+        bail!("--watchdog-out needs at least one --healthy recording");
+    }
+    if let Some(p) = &args.watchdog_out {
+        let mut inputs: Vec<(&str, &std::path::Path)> =
+            vec![("--sweep", &args.sweep), ("--noise", &args.noise)];
+        inputs.extend(args.healthy.iter().map(|h| ("--healthy", h.as_path())));
+        util::check_not_input("--watchdog-out", p, &inputs)?;
+        util::check_out_parent("--watchdog-out", p)?;
+    }
     if let Some(p) = &args.plot {
         check_png_path("--plot", p)?;
+        util::check_not_input(
+            "--plot",
+            p,
+            &[("--sweep", &args.sweep), ("--noise", &args.noise)],
+        )?;
+        util::check_out_parent("--plot", p)?;
     }
 
     let (sweep, fs) = read_recording(&args.sweep)?;
@@ -344,7 +391,14 @@ pub fn run(args: Args) -> Result<()> {
         write_png(path, &title, |p| draw_calibration(p, &view))?;
     }
 
+    let watchdog = if args.healthy.is_empty() {
+        None
+    } else {
+        Some(calibrate_watchdog(&args, fs, choice.frequency_hz)?)
+    };
+
     let report = Report {
+        watchdog,
         sweep_file: sweep_shown,
         noise_file: noise_shown,
         sample_rate: fs,
@@ -369,6 +423,41 @@ pub fn run(args: Args) -> Result<()> {
         plot: args.plot.as_ref().map(|p| p.display().to_string()),
     };
     print_report(args.json, &report, summary)
+}
+
+/// The watchdog from the `--healthy` recordings at `carrier_hz`.
+fn calibrate_watchdog(args: &Args, fs: u32, carrier_hz: f64) -> Result<WatchdogReport> {
+    let fe = lsw_runtime::FrontEndConfig::for_signal(f64::from(fs), carrier_hz);
+    let mut cal = lsw_runtime::WatchdogCalibrator::new(&fe, 0.005)?;
+    let mut samples = 0usize;
+    for h in &args.healthy {
+        let (x, rate) = read_recording(h)?;
+        if rate != fs {
+            bail!("{}: {rate} Hz, but the sweep is {fs} Hz", h.display());
+        }
+        cal.add(&x)
+            .with_context(|| format!("{}: watchdog calibration", h.display()))?;
+        samples += x.len();
+    }
+    let (stats, config) = cal.finish().context("watchdog calibration")?;
+    if let Some(p) = &args.watchdog_out {
+        let text = serde_json::to_string_pretty(&config).context("watchdog JSON")?;
+        util::write_atomic(p, |w| {
+            w.write_all(text.as_bytes())?;
+            Ok(())
+        })?;
+    }
+    Ok(WatchdogReport {
+        files: args
+            .healthy
+            .iter()
+            .map(|h| h.display().to_string())
+            .collect(),
+        duration_s: samples as f64 / f64::from(fs),
+        stats,
+        config,
+        written_to: args.watchdog_out.as_ref().map(|p| p.display().to_string()),
+    })
 }
 
 /// Local maxima of the SNR (`(bin, dB)` over the band, in frequency order), best
@@ -425,6 +514,26 @@ fn summary(r: &Report) -> String {
             .map(|c| format!("{:.0} Hz ({:.1} dB)", c.frequency_hz, c.snr_db))
             .collect();
         s += &format!("runner-ups: {}\n", list.join(", "));
+    }
+    if let Some(w) = &r.watchdog {
+        let c = &w.config;
+        s += &format!(
+            "watchdog from {:.1} s of healthy audio: carrier |z| {:.2e}..{:.2e} (band {:.2e}..{:.2e}), \
+             disconnect below {:.2e}, DC {:+.2e} +/- {:.2e}, clipping at {} samples of 5 ms{}\n",
+            w.duration_s,
+            w.stats.carrier_rms_min,
+            w.stats.carrier_rms_max,
+            c.carrier_min_rms,
+            c.carrier_max_rms,
+            c.disconnect_rms,
+            c.dc_center,
+            c.dc_max,
+            c.clip_samples,
+            w.written_to
+                .as_ref()
+                .map(|p| format!("; written to {p}"))
+                .unwrap_or_default()
+        );
     }
     if let Some(p) = &r.paper_carrier {
         s += &format!(

@@ -18,11 +18,11 @@ pub struct Args {
     /// The model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
-    /// Decision threshold on the 0.3 s mean score (default: the model's).
+    /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
     #[arg(long)]
     pub threshold: Option<f64>,
-    /// CPU threads of the CNN (all cores by default).
-    #[arg(long)]
+    /// CPU threads of the CNN, 0..=256 (default, or 0: all cores).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
     /// Hide the progress bar.
     #[arg(long)]
@@ -31,20 +31,23 @@ pub struct Args {
 
 /// Runs `aurasense detect`.
 pub fn run(a: Args) -> Result<()> {
-    lsw_nn::set_cpu_threads(util::threads(a.threads)?);
+    let threads = util::threads(a.threads)?;
+    if let Some(t) = a.threshold {
+        util::check_number("--threshold", t, 0.0, 1.0, "")?;
+    }
+    lsw_nn::set_cpu_threads(threads);
     let mut model = Model::load(&a.model)?;
     if let Some(t) = a.threshold {
-        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
-            bail!("--threshold {t}: must lie in [0, 1]");
-        }
         model = model.with_threshold(t, ThresholdSource::Given)?;
     }
     let rec = lsw_hw::WavRecorder::open(&a.recording, None)
         .with_context(|| format!("cannot open {}", a.recording.display()))?;
+    // a file: the watchdog's wall-clock checks would measure this machine's load
     let cfg = PipelineConfig {
         block_len: 32 * model.cnn().config().window,
         ..PipelineConfig::default()
-    };
+    }
+    .for_files(&model);
     let bar = util::progress(rec.len(), "detecting", a.no_progress);
     let mut p = Pipeline::new(rec, &model, &cfg, NullSink)
         .with_context(|| format!("cannot run {}", a.recording.display()))?;
@@ -57,10 +60,10 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
     };
-    while p
+    while !p
         .step(&mut on_output)
         .with_context(|| format!("cannot process {}", a.recording.display()))?
-        .is_some()
+        .is_end()
     {
         bar.set_position(p.stats().samples);
     }
@@ -68,6 +71,13 @@ pub fn run(a: Args) -> Result<()> {
     let stats = p.stats();
     if let Some(e) = write_err {
         return Err(e.into());
+    }
+    if stats.windows == 0 {
+        bail!(
+            "cannot process {}: {} samples gave no window score: nothing was monitored",
+            a.recording.display(),
+            stats.samples
+        );
     }
     eprintln!(
         "detect: {} windows, {} decisions, {} stops, {} clears",

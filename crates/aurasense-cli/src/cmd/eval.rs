@@ -32,16 +32,16 @@ use crate::util;
 /// Options of `aurasense eval`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A dataset folder; repeat for several.
+    /// A dataset folder; repeat for several (at most 64).
     #[arg(long = "data", required = true, value_name = "DIR")]
     pub data: Vec<PathBuf>,
     /// The model folder (from `aurasense train`).
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
-    /// Days to evaluate (comma-separated).
+    /// Days to evaluate (comma-separated, each 1..=30).
     #[arg(long, default_value = "2", value_parser = data::parse_days)]
     pub days: data::Days,
-    /// Decision threshold on the 0.3 s mean score (default: the model's).
+    /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
     #[arg(long, conflicts_with = "knee")]
     pub threshold: Option<f64>,
     /// Choose the threshold at the knee of the evaluated data's ROC (the paper's way).
@@ -60,8 +60,8 @@ pub struct Args {
     /// Write ROC plots (roc.png: datapoints, window_roc.png: windows) into this folder.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
-    /// Worker threads (all cores by default).
-    #[arg(long)]
+    /// Worker threads, 0..=256 (default, or 0: all cores).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
     /// Hide the progress bar.
     #[arg(long)]
@@ -110,6 +110,13 @@ fn score_all(model: &Model, recs: &[Rec], threads: usize, hidden: bool) -> Resul
                 .check_signal(f64::from(r.meta.sample_rate), Some(r.meta.carrier_hz))
                 .with_context(|| format!("recording {}", r.meta.id))?;
             let x = data::load(r)?;
+            if x.is_empty() {
+                bail!(
+                    "recording {}: {}: the recording is empty (0 samples): nothing was processed",
+                    r.meta.id,
+                    r.wav.display()
+                );
+            }
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
             let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
                 .with_context(|| format!("recording {}", r.meta.id))?;
@@ -157,22 +164,52 @@ fn window_rows(scored: &[Scored], points: &[Datapoint], window_s: f64) -> Vec<Wi
     rows
 }
 
-/// Writes `path` via a temporary file of the same extension (the plot backend picks
-/// the format from it), renamed into place.
-fn plot_atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
-    let r = draw(&tmp).and_then(|()| {
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
-    });
-    if r.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+/// The ROC plots `--plots DIR` writes.
+const PLOT_FILES: [&str; 2] = ["roc.png", "window_roc.png"];
+
+/// Refuses, before any recording is read, output files that are one of the inputs (a
+/// file of the model, a dataset's manifest or recording) or the same file twice.
+fn check_outputs(a: &Args) -> Result<()> {
+    let mut outputs: Vec<(&str, PathBuf)> = Vec::new();
+    if let Some(p) = &a.windows_out {
+        outputs.push(("--windows-out", p.clone()));
     }
-    r
+    if let Some(p) = &a.decisions_out {
+        outputs.push(("--decisions-out", p.clone()));
+    }
+    if let Some(dir) = &a.plots {
+        outputs.extend(PLOT_FILES.iter().map(|f| ("--plots", dir.join(f))));
+    }
+    if outputs.is_empty() {
+        return Ok(());
+    }
+    if let (Some(w), Some(d)) = (&a.windows_out, &a.decisions_out) {
+        if w == d || util::same_file(w, d) {
+            bail!(
+                "--windows-out {} and --decisions-out {} are the same file",
+                w.display(),
+                d.display()
+            );
+        }
+    }
+    let mut inputs: Vec<(&str, PathBuf)> = util::folder_files(&a.model)
+        .into_iter()
+        .map(|f| ("--model", f))
+        .collect();
+    for d in &a.data {
+        inputs.extend(util::folder_files(d).into_iter().map(|f| ("--data", f)));
+    }
+    // every recording of the datasets (any day: the dataset is the input)
+    let all_days: Vec<u32> = (1..=30).collect();
+    if let Ok(recs) = data::recordings(&a.data, &all_days) {
+        inputs.extend(recs.into_iter().map(|r| ("a recording of --data", r.wav)));
+    }
+    let inputs: Vec<(&str, &Path)> = inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
+    for (flag, out) in &outputs {
+        util::check_not_input(flag, out, &inputs)?;
+        util::check_out_parent(flag, out)?;
+    }
+    Ok(())
 }
 
 /// Scored recordings and their datapoints: everything the metrics at any threshold
@@ -372,9 +409,9 @@ impl Evaluation {
     /// I/O or drawing errors.
     pub fn write_plots(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        for (name, roc) in [("roc.png", &self.roc), ("window_roc.png", &self.window_roc)] {
+        for (name, roc) in PLOT_FILES.iter().zip([&self.roc, &self.window_roc]) {
             let marks = [roc.knee()?];
-            plot_atomic(&dir.join(name), |p| {
+            util::write_file_atomic(&dir.join(name), |p| {
                 lsw_detect::plot::plot_roc(roc, &marks, p, lsw_detect::plot::PlotSize::default())
                     .with_context(|| format!("plot {name}"))
             })?;
@@ -418,11 +455,18 @@ fn print_summary(report: &serde_json::Value) {
 
 /// Runs `aurasense eval`.
 pub fn run(a: Args) -> Result<()> {
+    util::threads(a.threads)?;
     if let Some(t) = a.threshold {
-        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
-            bail!("--threshold {t}: must lie in [0, 1]");
-        }
+        util::check_number("--threshold", t, 0.0, 1.0, "")?;
     }
+    if a.data.len() > data::MAX_DATASETS {
+        bail!(
+            "--data: {} folders given, at most {}",
+            a.data.len(),
+            data::MAX_DATASETS
+        );
+    }
+    check_outputs(&a)?;
     let ev = evaluate(&a)?;
     let (threshold, source) = match (a.threshold, a.knee) {
         (Some(t), _) => (t, "given"),

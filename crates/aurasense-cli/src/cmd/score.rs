@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use lsw_runtime::{offline, Model, PipelineConfig};
 
 use crate::util;
@@ -18,11 +18,12 @@ pub struct Args {
     /// The model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
-    /// The CSV to write.
+    /// The CSV to write (via a temporary sibling renamed into place; never the
+    /// recording or a file of the model).
     #[arg(long, value_name = "S.csv")]
     pub out: PathBuf,
-    /// CPU threads of the CNN (all cores by default).
-    #[arg(long)]
+    /// CPU threads of the CNN, 0..=256 (default, or 0: all cores).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
     /// Hide the progress bar.
     #[arg(long)]
@@ -31,7 +32,13 @@ pub struct Args {
 
 /// Runs `aurasense score`.
 pub fn run(a: Args) -> Result<()> {
-    lsw_nn::set_cpu_threads(util::threads(a.threads)?);
+    let threads = util::threads(a.threads)?;
+    let mut inputs = vec![("the recording", a.recording.as_path())];
+    let model_files = util::folder_files(&a.model);
+    inputs.extend(model_files.iter().map(|f| ("--model", f.as_path())));
+    util::check_not_input("--out", &a.out, &inputs)?;
+    util::check_out_parent("--out", &a.out)?;
+    lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let cfg = PipelineConfig {
         block_len: 32 * model.cnn().config().window,
@@ -44,6 +51,13 @@ pub fn run(a: Args) -> Result<()> {
     })
     .with_context(|| format!("cannot score {}", a.recording.display()))?;
     bar.finish_and_clear();
+    if run.windows.is_empty() {
+        bail!(
+            "cannot score {}: {} samples gave no window score: nothing was processed",
+            a.recording.display(),
+            run.stats.samples
+        );
+    }
     util::ensure_parent(&a.out)?;
     util::write_atomic(&a.out, |w| {
         writeln!(w, "time_s,probability")?;

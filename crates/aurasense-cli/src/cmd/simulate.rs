@@ -138,7 +138,7 @@ pub struct Args {
 
     /// Recordings simulated in parallel (default, or 0: all cores; at most 256). The
     /// output does not depend on it.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
 }
 
@@ -157,6 +157,15 @@ struct SimulationRecord<'a> {
 pub fn run(args: Args) -> Result<()> {
     let threads = util::threads(args.threads)?;
     let opt = options(&args)?;
+    if let Some(c) = &args.config {
+        if util::is_within(c, &args.out) {
+            bail!(
+                "--out {} holds the --config file {}: replacing the folder would delete it",
+                args.out.display(),
+                c.display()
+            );
+        }
+    }
     let cfg = match &args.config {
         Some(path) => load_config(path)?,
         None => SimConfig::default(),
@@ -184,6 +193,7 @@ pub fn run(args: Args) -> Result<()> {
     if out.file_name().is_none() {
         bail!("--out {}: must name a folder", out.display());
     }
+    util::check_out_parent("--out", out)?;
     check_target(out)?;
 
     let specs = scenario_trials(&cfg, scenario, args.seed, &opt)
@@ -234,17 +244,7 @@ pub fn run(args: Args) -> Result<()> {
 /// A count flag: a whole number, also in exponent notation (`1e4`); range checks come
 /// later, in [`options`], as one-line errors.
 fn parse_count(s: &str) -> std::result::Result<u64, String> {
-    if let Ok(v) = s.parse::<u64>() {
-        return Ok(v);
-    }
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 && v.fract() == 0.0 => Ok(if v >= u64::MAX as f64 {
-            u64::MAX
-        } else {
-            v as u64
-        }),
-        _ => Err("not a non-negative whole number".into()),
-    }
+    util::parse_count(s)
 }
 
 /// The scenario options from the flags, each bounded.
@@ -262,7 +262,9 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         d => d.map(|d| d as u32),
     };
     let negatives = match args.negatives {
-        Some(n) if n > MAX_NEGATIVES as u64 => bail!("--negatives {n}: at most {MAX_NEGATIVES}"),
+        Some(n) if n > MAX_NEGATIVES as u64 => {
+            bail!("--negatives {n}: must be between 0 and {MAX_NEGATIVES}")
+        }
         n => n.map(|n| n as usize),
     };
     if let Some(d) = args.duration {

@@ -9,8 +9,10 @@
 //! the streaming pipeline, so the test day is never used to choose anything.
 //!
 //! The model folder holds the checkpoint (`model.safetensors`, `config.json` with the
-//! front end, `training.json`), `detector.json` (threshold and its origin) and
-//! `report.json` (this command's summary).
+//! front end, `training.json`), `detector.json` (threshold and its origin),
+//! `watchdog.json` (the signal-health watchdog calibrated from up to 32 training
+//! recordings spread over them; lsw-runtime's `WatchdogCalibrator`) and `report.json`
+//! (this command's summary).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -32,27 +34,35 @@ use crate::util;
 /// Seconds before impact where the positive window starts and ends (the paper's).
 const POS_START_S: f64 = 0.5;
 const POS_END_S: f64 = 0.2;
-/// Bounds on sizes from flags.
+/// Bounds on sizes from flags (see their `--help`).
 const MAX_STEPS: usize = 1_000_000;
 const MAX_EPOCHS: usize = 10_000;
 const MAX_CHANNELS: usize = 1024;
 const MAX_LAYERS: usize = 12;
-const MAX_BATCH: usize = 4096;
+const MAX_BATCH: usize = 1024;
+/// Most `--batch` (windows per class) × channels: a training step holds about 60 kB
+/// of activations and gradients per window and channel, so at most about 4 GB.
+const MAX_BATCH_CHANNELS: usize = 32_768;
+/// Largest `--unit`.
+const MAX_UNIT: f64 = 1000.0;
+/// Largest `--order`.
+const MAX_ORDER: usize = 2;
 
 /// Options of `aurasense train`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A dataset folder (manifest.json + WAVs); repeat for several.
+    /// A dataset folder (manifest.json + WAVs); repeat for several (at most 64).
     #[arg(long = "data", required = true, value_name = "DIR")]
     pub data: Vec<PathBuf>,
-    /// The model folder to write (replaced whole if it is a model folder already).
+    /// The model folder to write (replaced whole if it is a model folder already; a
+    /// folder that is not a model, or a --data folder, is refused before training).
     #[arg(long, value_name = "MODEL_DIR")]
     pub out: PathBuf,
     /// Network and optimiser preset: `fast` (32 channels, lr 1e-3) or `paper` (256
     /// channels, lr 1e-5, the paper's).
     #[arg(long, default_value = "fast", value_parser = parse_preset)]
     pub preset: Preset,
-    /// Recording days to train on (comma-separated).
+    /// Recording days to train on (comma-separated, each 1..=30).
     #[arg(long, default_value = "1", value_parser = data::parse_days)]
     pub train_days: data::Days,
     /// Seed of initialisation, sampling and the validation split.
@@ -75,45 +85,51 @@ pub struct Args {
     /// (the paper's per-300-sample FFT).
     #[arg(long, default_value = "stream")]
     pub analytic: String,
-    /// Learning rate (preset's by default).
+    /// Learning rate, (0, 1) (preset's by default).
     #[arg(long)]
     pub lr: Option<f64>,
-    /// Optimiser steps per epoch (preset's by default).
-    #[arg(long)]
+    /// Optimiser steps per epoch, 1..=1000000 (preset's by default).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub steps: Option<usize>,
-    /// Maximum epochs (preset's by default).
-    #[arg(long)]
+    /// Maximum epochs, 1..=10000 (preset's by default).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub epochs: Option<usize>,
-    /// Epochs without validation improvement before stopping (preset's by default).
-    #[arg(long)]
+    /// Epochs without validation improvement before stopping, 1..=10000 (preset's by
+    /// default).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub patience: Option<usize>,
-    /// Cosine learning-rate decay to this fraction of --lr (constant by default).
+    /// Cosine learning-rate decay to this fraction of --lr, 0..=1 (constant by
+    /// default).
     #[arg(long, value_name = "FINAL_FRACTION")]
     pub cosine: Option<f64>,
-    /// Batch-norm recalibration batches before each validation (0 by default).
-    #[arg(long, value_name = "BATCHES")]
+    /// Batch-norm recalibration batches before each validation, 0..=1000000 (0 by
+    /// default).
+    #[arg(long, value_name = "BATCHES", value_parser = util::parse_size)]
     pub recal: Option<usize>,
-    /// Carrier-relative unit: the relative change that maps to 1.0 (1e-3).
+    /// Carrier-relative unit: the relative change that maps to 1.0, (0, 1000] (1e-3).
     #[arg(long)]
     pub unit: Option<f64>,
     /// Carrier-relative detrend order, 0..=2 (2).
-    #[arg(long)]
+    #[arg(long, value_parser = util::parse_size)]
     pub order: Option<usize>,
-    /// Windows per class per batch (preset's by default: 16, the paper's).
-    #[arg(long)]
+    /// Windows per class per batch, 1..=1024 and at most 32768 / the channels (128 for
+    /// the paper's 256): a step's activations stay within about 4 GB (preset's by
+    /// default: 16, the paper's).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub batch: Option<usize>,
-    /// Convolution channels (preset's by default; small values for quick tests).
-    #[arg(long)]
+    /// Convolution channels, 1..=1024 (preset's by default; small values for quick
+    /// tests).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub channels: Option<usize>,
-    /// Convolution layers (7, the paper's).
-    #[arg(long)]
+    /// Convolution layers, 1..=12 (7, the paper's).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub layers: Option<usize>,
     /// Share of each class's training-day recordings held out for validation and the
-    /// threshold.
+    /// threshold, [0, 1).
     #[arg(long, default_value_t = 0.2)]
     pub val_fraction: f64,
-    /// Worker threads (all cores by default).
-    #[arg(long)]
+    /// Worker threads, 0..=256 (default, or 0: all cores).
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
     /// Hide progress bars.
     #[arg(long)]
@@ -160,10 +176,99 @@ pub fn parse_analytic(s: &str) -> Result<AnalyticMode> {
 }
 
 fn bounded(name: &str, v: Option<usize>, lo: usize, hi: usize) -> Result<Option<usize>> {
-    match v {
-        Some(x) if !(lo..=hi).contains(&x) => bail!("{name} {x}: must lie in {lo}..={hi}"),
-        other => Ok(other),
+    util::check_count_opt(name, v, lo, hi, "")
+}
+
+/// Checks every flag's range (and parses the named choices) before anything is read
+/// or allocated.
+fn check_flags(a: &Args) -> Result<()> {
+    if a.data.len() > data::MAX_DATASETS {
+        bail!(
+            "--data: {} folders given, at most {}",
+            a.data.len(),
+            data::MAX_DATASETS
+        );
     }
+    if !(a.val_fraction.is_finite() && (0.0..1.0).contains(&a.val_fraction)) {
+        bail!(
+            "--val-fraction {}: must be at least 0 and below 1",
+            a.val_fraction
+        );
+    }
+    if let Some(lr) = a.lr {
+        if !(lr.is_finite() && lr > 0.0 && lr < 1.0) {
+            bail!("--lr {lr}: must be above 0 and below 1");
+        }
+    }
+    bounded("--steps", a.steps, 1, MAX_STEPS)?;
+    bounded("--epochs", a.epochs, 1, MAX_EPOCHS)?;
+    bounded("--patience", a.patience, 1, MAX_EPOCHS)?;
+    bounded("--recal", a.recal, 0, MAX_STEPS)?;
+    bounded("--order", a.order, 0, MAX_ORDER)?;
+    let channels = bounded("--channels", a.channels, 1, MAX_CHANNELS)?
+        .unwrap_or_else(|| a.preset.cnn().channels);
+    bounded("--layers", a.layers, 1, MAX_LAYERS)?;
+    let batch = bounded("--batch", a.batch, 1, MAX_BATCH)?
+        .unwrap_or_else(|| a.preset.train().positives_per_batch);
+    let most = (MAX_BATCH_CHANNELS / channels.max(1)).clamp(1, MAX_BATCH);
+    if batch > most {
+        bail!(
+            "--batch {batch}: must be between 1 and {most} with {channels} channels (batch × channels at most {MAX_BATCH_CHANNELS})"
+        );
+    }
+    if let Some(f) = a.cosine {
+        util::check_number("--cosine", f, 0.0, 1.0, "")?;
+    }
+    if let Some(u) = a.unit {
+        if !(u.is_finite() && u > 0.0 && u <= MAX_UNIT) {
+            bail!("--unit {u}: must be above 0 and at most {MAX_UNIT}");
+        }
+    }
+    if !a.paper_inputs {
+        parse_features(&a.features)?;
+        parse_norm(&a.norm)?;
+    }
+    parse_analytic(&a.analytic)?;
+    Ok(())
+}
+
+/// Refuses, before anything is read, an `--out` that is (or holds) a `--data` folder,
+/// or that exists and is not a model folder (an empty folder is fine): the conditions
+/// under which the model folder's atomic replacement would destroy something.
+fn check_out(a: &Args) -> Result<()> {
+    let out = &a.out;
+    util::check_out_parent("--out", out)?;
+    for d in &a.data {
+        if util::same_file(out, d) {
+            bail!(
+                "--out {} is the --data folder {}: a dataset, not a model folder: refusing to overwrite it",
+                out.display(),
+                d.display()
+            );
+        }
+        if util::is_within(d, out) {
+            bail!(
+                "--out {} holds the --data folder {}: refusing to replace it",
+                out.display(),
+                d.display()
+            );
+        }
+    }
+    if std::fs::symlink_metadata(out).is_ok() {
+        let is_model = out.join(lsw_nn::checkpoint::CONFIG_FILE).is_file();
+        let empty = out.is_dir()
+            && std::fs::read_dir(out)
+                .with_context(|| format!("--out {}: cannot list", out.display()))?
+                .next()
+                .is_none();
+        if !(out.is_dir() && (is_model || empty)) {
+            bail!(
+                "model {}: exists and is not a model folder: refusing to overwrite it",
+                out.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The CNN and training configs the flags describe, for signals of `fs` / `carrier`.
@@ -261,6 +366,12 @@ fn sequence(
     origin: i64,
 ) -> Result<LabeledSequence> {
     let x = data::load(rec)?;
+    if x.is_empty() {
+        bail!(
+            "{}: the recording is empty (0 samples): nothing to train on",
+            rec.meta.id
+        );
+    }
     let z = FrontEnd::analytic(fe, &x).with_context(|| format!("{}: front end", rec.meta.id))?;
     let fs = fe.sample_rate;
     match rec.meta.impact_time_s {
@@ -283,11 +394,48 @@ fn sequence(
                 range: (a - lo)..(b - lo),
             })
         }
-        None => Ok(LabeledSequence::whole(
-            Arc::new(FeatureSeries::from_analytic(cfg, &z)?),
-            Class::Negative,
-        )),
+        None => {
+            let seq = LabeledSequence::whole(
+                Arc::new(FeatureSeries::from_analytic(cfg, &z)?),
+                Class::Negative,
+            );
+            if seq.starts(cfg).is_empty() {
+                bail!(
+                    "{}: too short: {} samples give no {} s window with its {} s context",
+                    rec.meta.id,
+                    x.len(),
+                    cfg.window as f64 / fs,
+                    cfg.context as f64 / fs
+                );
+            }
+            Ok(seq)
+        }
     }
+}
+
+/// Most training recordings the watchdog is calibrated from.
+const WATCHDOG_RECORDINGS: usize = 32;
+
+/// The watchdog from up to [`WATCHDOG_RECORDINGS`] training recordings spread evenly
+/// over them (approaches and obstacle-free runs: every one is a healthy sensor), with
+/// how many were used.
+fn calibrate_watchdog(
+    recs: &[Rec],
+    fe: &FrontEndConfig,
+) -> Result<(
+    (lsw_runtime::HealthStats, lsw_runtime::WatchdogConfig),
+    usize,
+)> {
+    let mut cal = lsw_runtime::WatchdogCalibrator::new(fe, 0.005)?;
+    let step = recs.len().div_ceil(WATCHDOG_RECORDINGS).max(1);
+    let mut used = 0;
+    for rec in recs.iter().step_by(step) {
+        let x = data::load(rec)?;
+        cal.add(&x)
+            .with_context(|| format!("{}: watchdog calibration", rec.meta.id))?;
+        used += 1;
+    }
+    Ok((cal.finish().context("watchdog calibration")?, used))
 }
 
 /// The knee of the ROC of the validation recordings' 0.3 s datapoints, through the
@@ -345,10 +493,9 @@ fn validation_threshold(
 
 /// Runs `aurasense train`.
 pub fn run(a: Args) -> Result<()> {
-    if !(a.val_fraction.is_finite() && (0.0..1.0).contains(&a.val_fraction)) {
-        bail!("--val-fraction {}: must lie in [0, 1)", a.val_fraction);
-    }
     let threads = util::threads(a.threads)?;
+    check_flags(&a)?;
+    check_out(&a)?;
     lsw_nn::set_cpu_threads(threads);
     let t0 = Instant::now();
     let recs = data::recordings(&a.data, &a.train_days.0)?;
@@ -425,7 +572,11 @@ pub fn run(a: Args) -> Result<()> {
             )
         }
     };
+    // the signal-health watchdog, calibrated from healthy training recordings
+    let (wd_stats, wd_files) = calibrate_watchdog(&recs, model.front_end())?;
+    let model = model.with_watchdog(wd_stats.1)?;
     let report = serde_json::json!({
+        "watchdog": {"recordings": wd_files, "stats": wd_stats.0},
         "datasets": names,
         "train_days": a.train_days.0,
         "recordings": recs.len(),

@@ -2,7 +2,7 @@
 //! recording, printing the report, running two jobs side by side, and the PNG plots.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::prelude::*;
@@ -15,10 +15,7 @@ const MAX_WAV_SAMPLES: u64 = (u32::MAX / 4) as u64;
 
 /// Checks that `v` is finite and within `[lo, hi]`, naming `flag`.
 pub(crate) fn check_flag(flag: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
-    if !(v.is_finite() && v >= lo && v <= hi) {
-        bail!("{flag} {v}: must be between {lo} and {hi}");
-    }
-    Ok(())
+    util::check_number(flag, v, lo, hi, "").map(|_| ())
 }
 
 /// Median of `x`, `None` when empty.
@@ -94,8 +91,9 @@ pub(crate) type Png<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>
 /// Plot size, pixels.
 pub(crate) const PLOT_SIZE: (u32, u32) = (1200, 900);
 
-/// Draws a PNG into a temporary sibling of `path` and renames it into place (nothing is
-/// left behind on failure): a white canvas with `title` on top, and `draw` below it.
+/// Draws a PNG into a temporary sibling of `path`, syncs it and renames it into place
+/// ([`util::write_file_atomic`]: nothing is left behind on failure, an existing `path`
+/// is untouched): a white canvas with `title` on top, and `draw` below it.
 pub(crate) fn write_png(
     path: &Path,
     title: &str,
@@ -103,27 +101,13 @@ pub(crate) fn write_png(
 ) -> Result<()> {
     lsw_detect::plot::register_bundled_font().context("plot font")?;
     util::ensure_parent(path)?;
-    let name = file_label(path);
-    let tmp_name = format!(".{name}.tmp-{}.png", std::process::id());
-    let tmp = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.join(tmp_name),
-        _ => PathBuf::from(tmp_name),
-    };
-    let res = (|| -> Result<()> {
-        {
-            let root = BitMapBackend::new(&tmp, PLOT_SIZE).into_drawing_area();
-            root.fill(&WHITE).map_err(draw_err)?;
-            draw(&root.titled(title, ("sans-serif", 22)).map_err(draw_err)?)?;
-            root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-        }
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res
+    util::write_file_atomic(path, |tmp| {
+        let root = BitMapBackend::new(tmp, PLOT_SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_err)?;
+        draw(&root.titled(title, ("sans-serif", 22)).map_err(draw_err)?)?;
+        root.present()
+            .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+    })
 }
 
 /// Converts a plotters error to anyhow.
