@@ -80,24 +80,15 @@ pub fn write_file_atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) ->
 /// renamed over `path` only when `fill` succeeds; on failure the temporary file is
 /// removed and an existing `path` is left untouched.
 pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
-    let tmp = temp_path(path);
-    let res = (|| -> Result<()> {
-        let f = std::fs::File::create(&tmp)
+    write_file_atomic(path, |tmp| {
+        let f = std::fs::File::create(tmp)
             .with_context(|| format!("cannot create {}", tmp.display()))?;
         let mut w = std::io::BufWriter::new(f);
         fill(&mut w)?;
-        let f = w
-            .into_inner()
+        w.into_inner()
             .map_err(|e| anyhow::anyhow!("cannot write {}: {}", tmp.display(), e.error()))?;
-        f.sync_all()
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res
+        Ok(())
+    })
 }
 
 /// Writes a whole string atomically (see [`write_atomic`]).

@@ -20,6 +20,8 @@ pub const PAPER_THRESHOLD: f64 = 0.717;
 pub const PAPER_SAMPLE_RATE_HZ: f64 = 96_000.0;
 /// The paper's measured system response time t_d, about 150 ms.
 pub const PAPER_RESPONSE_TIME_S: f64 = 0.150;
+/// Most windows a detector averages or hops over (1000 s at 0.01 s windows).
+pub const MAX_DETECTOR_WINDOWS: usize = 100_000;
 
 /// When a stopped detector may clear (re-arm) again.
 ///
@@ -102,6 +104,19 @@ impl DetectorConfig {
         }
         if self.hop_windows == 0 {
             return Err(DetectError::invalid("hop_windows", 0.0, "must be >= 1"));
+        }
+        // the detector keeps the last n_windows scores: bounded before it allocates them
+        for (name, v) in [
+            ("n_windows", self.n_windows),
+            ("hop_windows", self.hop_windows),
+        ] {
+            if v > MAX_DETECTOR_WINDOWS {
+                return Err(DetectError::invalid(
+                    name,
+                    v as f64,
+                    format!("must be at most {MAX_DETECTOR_WINDOWS}"),
+                ));
+            }
         }
         check_threshold(self.threshold)?;
         if !(self.hold_s.is_finite() && self.hold_s >= 0.0) {

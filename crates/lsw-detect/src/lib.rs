@@ -55,8 +55,8 @@ pub mod speed;
 pub mod threshold;
 
 pub use config::{
-    DetectorConfig, Rearm, PAPER_HOP_WINDOWS, PAPER_N_WINDOWS, PAPER_RESPONSE_TIME_S,
-    PAPER_SAMPLE_RATE_HZ, PAPER_THRESHOLD, PAPER_WINDOW_S,
+    DetectorConfig, Rearm, MAX_DETECTOR_WINDOWS, PAPER_HOP_WINDOWS, PAPER_N_WINDOWS,
+    PAPER_RESPONSE_TIME_S, PAPER_SAMPLE_RATE_HZ, PAPER_THRESHOLD, PAPER_WINDOW_S,
 };
 pub use cusum::{CusumDetector, CusumDetectorConfig, Directions};
 pub use detector::{

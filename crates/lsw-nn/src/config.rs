@@ -31,6 +31,19 @@ pub const PAPER_STRIDE: usize = 2;
 pub const PAPER_PADDING: usize = 3;
 /// Adam learning rate.
 pub const PAPER_LEARNING_RATE: f64 = 1e-5;
+/// Longest accepted window, samples (10 s at 96 kHz).
+pub const MAX_WINDOW: usize = 960_000;
+/// Longest accepted normalisation context, samples (10 s at 96 kHz).
+pub const MAX_CONTEXT: usize = 960_000;
+/// Most accepted convolution layers.
+pub const MAX_LAYERS: usize = 64;
+/// Most accepted channels per layer.
+pub const MAX_CHANNELS: usize = 4096;
+/// Largest accepted kernel and stride, samples.
+pub const MAX_KERNEL: usize = 1024;
+/// Most accepted weights of a network (400 MB of f32): bounds what a config from a
+/// file may make the model allocate before its checkpoint is read.
+pub const MAX_PARAMETERS: u64 = 100_000_000;
 /// Positive windows per batch.
 pub const PAPER_POSITIVES_PER_BATCH: usize = 16;
 /// Negative windows per batch.
@@ -399,6 +412,38 @@ impl CnnConfig {
                 "padding",
                 self.padding as f64,
                 format!("must be < kernel ({})", self.kernel),
+            ));
+        }
+        // sizes from a file are bounded before anything is allocated from them
+        for (name, v, max) in [
+            ("window", self.window, MAX_WINDOW),
+            ("context", self.context, MAX_CONTEXT),
+            ("layers", self.layers, MAX_LAYERS),
+            ("channels", self.channels, MAX_CHANNELS),
+            ("kernel", self.kernel, MAX_KERNEL),
+            ("stride", self.stride, MAX_KERNEL),
+        ] {
+            if v > max {
+                return Err(NnError::invalid(
+                    name,
+                    v as f64,
+                    format!("must be at most {max}"),
+                ));
+            }
+        }
+        let (ch, k) = (self.channels as u64, self.kernel as u64);
+        let first = self.in_channels() as u64 * k * ch;
+        let rest = (self.layers as u64 - 1) * ch * k * ch;
+        // the head is at most channels x window inputs, 2 outputs
+        let head = 2 * ch * self.window as u64;
+        let params = first + rest + 4 * ch * self.layers as u64 + head;
+        if params > MAX_PARAMETERS {
+            return Err(NnError::invalid(
+                "channels",
+                params as f64,
+                format!(
+                    "the network would have about {params} weights, more than {MAX_PARAMETERS}"
+                ),
             ));
         }
         if !(self.bn_eps.is_finite() && self.bn_eps > 0.0) {

@@ -25,6 +25,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod engine;
 pub mod error;
 pub mod features;
 pub mod model;

@@ -27,9 +27,16 @@ pub const DEFAULT_MAX_BATCH: usize = 32;
 const PSI_CHUNK: usize = 1024;
 
 /// Streaming scorer owning a (cheaply cloned) model.
+///
+/// Its forward pass runs on the candle-free [`Engine`](crate::engine::Engine) (batch
+/// norm folded, one thread, a preallocated [`Workspace`](crate::engine::Workspace)):
+/// the same probabilities as the model's candle forward to about 1e-6, without
+/// allocating per window.
 #[derive(Debug)]
 pub struct StreamScorer {
     model: CnnModel,
+    engine: crate::engine::Engine,
+    workspace: crate::engine::Workspace,
     unwrapper: PhaseUnwrapper,
     /// Scratch for the unwrapped phase of one chunk.
     psi: Vec<f64>,
@@ -63,8 +70,12 @@ impl StreamScorer {
         if max_batch == 0 {
             return Err(NnError::invalid("max_batch", 0.0, "must be >= 1"));
         }
+        let engine = crate::engine::Engine::from_model(model)?;
+        let workspace = crate::engine::Workspace::new(&engine, max_batch);
         Ok(Self {
             model: model.clone(),
+            engine,
+            workspace,
             unwrapper: unwrapper(cfg)?,
             psi: vec![0.0; PSI_CHUNK],
             rings: vec![vec![0.0; cfg.context]; cfg.in_channels()],
@@ -181,8 +192,12 @@ impl StreamScorer {
         }
         self.staged = 0;
         let wl = self.model.window_len();
-        self.model
-            .score_windows_into(&self.batch[..n * wl], &mut self.scratch[..n])?;
+        self.engine.forward(
+            &self.batch[..n * wl],
+            n,
+            &mut self.workspace,
+            &mut self.scratch[..n],
+        )?;
         probs[..n].copy_from_slice(&self.scratch[..n]);
         Ok(n)
     }

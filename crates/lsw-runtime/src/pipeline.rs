@@ -47,11 +47,11 @@
 //!
 //! # Cost
 //!
-//! All buffers are allocated in [`Pipeline::new`]; `step` allocates nothing of its own
-//! (the watchdog included).
-//! The candle forward pass inside the scorer allocates its tensors (replaced by a
-//! preallocated engine later). The result for any `block_len` is the same (windows,
-//! decisions and events are identical; property-tested).
+//! All buffers are allocated in [`Pipeline::new`]; `step` allocates nothing (the
+//! watchdog included): the scorer runs lsw-nn's candle-free
+//! [`Engine`](lsw_nn::engine::Engine) on a preallocated workspace (its GEMM allocates a
+//! packing buffer once per thread, on the first call). The result for any `block_len`
+//! is the same (windows, decisions and events are identical; property-tested).
 
 use lsw_detect::{DetectorConfig, MeanDetector};
 use lsw_dsp::frontend::FrontEnd;
@@ -684,6 +684,12 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         if !self.watchdog.report(f, at) {
             return false;
         }
+        self.enter_fault(f, self.stream_time(at), out);
+        true
+    }
+
+    /// `Stop(Fault(f))` with its event.
+    fn enter_fault(&mut self, f: Fault, at: StreamTime, out: &mut impl FnMut(Output<'_>)) {
         let reason = Reason::Fault(f);
         self.state = State::Stop(reason);
         self.stats.stops += 1;
@@ -691,12 +697,11 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let e = Event {
             kind: EventKind::Stop,
             reason,
-            at: self.stream_time(at),
+            at,
             score: f64::NAN,
             decision: None,
         };
         out(Output::Event(&e));
-        true
     }
 
     /// A fault the stream cannot go on from: stops (with an event if the reason is
@@ -712,17 +717,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let at = self.stream_time(self.next_sample.max(self.stats.samples));
         if self.state != State::Stop(reason) {
             self.watchdog.report(f, at.sample);
-            self.state = State::Stop(reason);
-            self.stats.stops += 1;
-            self.stats.fault_stops += 1;
-            let e = Event {
-                kind: EventKind::Stop,
-                reason,
-                at,
-                score: f64::NAN,
-                decision: None,
-            };
-            out(Output::Event(&e));
+            self.enter_fault(f, at, out);
         }
         // The original error matters more than a failing sink; a sink error here
         // cannot be reported better than by the error returned.

@@ -5,21 +5,22 @@
 //! JSON for `PipelineConfig`, `FrontEndConfig` and `WatchdogConfig`. Nothing panics;
 //! a truncated or corrupted checkpoint never loads; whatever does load is valid
 //! (its configs pass their own validation and a pipeline can be built from it).
-//! `PROPTEST_CASES` raises the case count.
+//! `PROPTEST_CASES` sets the case count (48 by default); CI runs this file under a 4 GiB
+//! address-space limit (`.ci/run`), so a size from a file that drives an allocation
+//! aborts it.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
-use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
 use lsw_hw::MemoryRecorder;
-use lsw_nn::{CnnConfig, CnnModel, Device, TrainingMeta};
-use lsw_runtime::{
-    DetectorInfo, Model, NullSink, Pipeline, PipelineConfig, ThresholdSource, WatchdogConfig,
-};
+use lsw_nn::{CnnConfig, TrainingMeta};
+use lsw_runtime::{Model, NullSink, Pipeline, PipelineConfig, WatchdogConfig};
 use proptest::prelude::*;
 
-const FS: u32 = 9600;
+mod common;
+
+use common::FS;
 const FILES: [&str; 5] = [
     "model.safetensors",
     "config.json",
@@ -29,33 +30,17 @@ const FILES: [&str; 5] = [
 ];
 
 fn model() -> Model {
-    let fe = FrontEndConfig {
-        warmup_s: 0.005,
-        ..FrontEndConfig::for_signal(f64::from(FS), 1900.0)
-    };
-    let cfg = CnnConfig {
-        sample_rate_hz: f64::from(FS),
-        carrier_hz: 1900.0,
-        front_end: Some(fe),
-        window: 96,
-        context: 960,
-        layers: 2,
-        channels: 4,
-        ..CnnConfig::paper()
-    };
-    let cnn = CnnModel::new(&cfg, 2, &Device::Cpu).unwrap();
-    let det = DetectorInfo {
-        detector: DetectorConfig {
-            threshold: 0.6,
-            ..DetectorConfig::default()
-        },
-        threshold_source: ThresholdSource::Given,
-        ..DetectorInfo::default()
-    };
-    Model::new(cnn, det)
-        .unwrap()
+    common::tiny_model(0.6, 2)
         .with_watchdog(WatchdogConfig::default())
         .unwrap()
+}
+
+/// `PROPTEST_CASES` from the environment, else `default`.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn folder(tag: &str) -> PathBuf {
@@ -177,7 +162,7 @@ fn replace_number(text: &str, k: usize, with: &str) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(48), .. ProptestConfig::default() })]
 
     #[test]
     fn corrupted_files_never_load_as_valid(
@@ -242,5 +227,45 @@ proptest! {
                 prop_assert!(lsw_dsp::frontend::FrontEnd::new(&f).is_ok());
             }
         }
+    }
+}
+
+#[test]
+fn sizes_that_would_drive_huge_allocations_are_refused() {
+    // each of these once made `Model::load` or `Pipeline::new` allocate gigabytes
+    let base = model().cnn().config().clone();
+    for bad in [
+        CnnConfig {
+            context: 1 << 32,
+            ..base.clone()
+        },
+        CnnConfig {
+            layers: 1 << 32,
+            ..base.clone()
+        },
+        CnnConfig {
+            channels: 4096,
+            layers: 64,
+            ..base.clone()
+        },
+        CnnConfig {
+            window: 1 << 31,
+            context: 1 << 31,
+            ..base.clone()
+        },
+    ] {
+        assert!(bad.validate().is_err(), "{bad:?}");
+    }
+    for n in [lsw_detect::MAX_DETECTOR_WINDOWS + 1, 1 << 34] {
+        let d = lsw_detect::DetectorConfig {
+            n_windows: n,
+            ..lsw_detect::DetectorConfig::default()
+        };
+        assert!(d.validate().is_err());
+        let d = lsw_detect::DetectorConfig {
+            hop_windows: n,
+            ..lsw_detect::DetectorConfig::default()
+        };
+        assert!(d.validate().is_err());
     }
 }

@@ -7,45 +7,17 @@ use std::convert::Infallible;
 use std::sync::Arc;
 
 use lsw_detect::DetectorConfig;
-use lsw_dsp::frontend::FrontEndConfig;
 use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Fault as HwFault, MemoryRecorder, Recorder};
-use lsw_nn::{CnnConfig, CnnModel, Device, FeatureSeries, TrainingMeta};
+use lsw_nn::{CnnModel, Device, FeatureSeries, TrainingMeta};
 use lsw_runtime::{
     offline, CallbackSink, DetectorInfo, EventKind, Fault, ManualClock, Model, NullSink, Output,
-    Pipeline, PipelineConfig, Reason, RuntimeError, State, StopCommand, ThresholdSource,
+    Pipeline, PipelineConfig, Reason, RuntimeError, State, StopCommand,
 };
 use proptest::prelude::*;
 
-const FS: u32 = 9600;
-const CARRIER: f64 = 1900.0;
+mod common;
 
-/// A tiny CNN at 9.6 kHz: 96-sample (0.01 s) windows, 0.1 s context.
-fn tiny_model(threshold: f64, seed: u64) -> Model {
-    let fe = FrontEndConfig {
-        warmup_s: 0.005,
-        ..FrontEndConfig::for_signal(f64::from(FS), CARRIER)
-    };
-    let cfg = CnnConfig {
-        sample_rate_hz: f64::from(FS),
-        carrier_hz: CARRIER,
-        front_end: Some(fe),
-        window: 96,
-        context: 960,
-        layers: 2,
-        channels: 4,
-        ..CnnConfig::paper()
-    };
-    let cnn = CnnModel::new(&cfg, seed, &Device::Cpu).unwrap();
-    let det = DetectorInfo {
-        detector: DetectorConfig {
-            threshold,
-            ..DetectorConfig::default()
-        },
-        threshold_source: ThresholdSource::Given,
-        ..DetectorInfo::default()
-    };
-    Model::new(cnn, det).unwrap()
-}
+use common::{tiny_model, CARRIER, FS};
 
 /// A carrier with a slow amplitude and phase wobble and a little noise.
 fn signal(n: usize, seed: u64) -> Vec<f32> {

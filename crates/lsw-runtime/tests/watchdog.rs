@@ -7,49 +7,26 @@
 use std::convert::Infallible;
 use std::time::Duration;
 
-use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
 use lsw_hw::{BlockInfo, ErrorType, MemoryRecorder, Recorder};
-use lsw_nn::{CnnConfig, CnnModel, Device};
 use lsw_runtime::inject::{FaultInjector, InjectedFault, Injection};
 use lsw_runtime::{
-    offline, spawn_capture, CaptureConfig, DetectorInfo, Event, EventKind, Fault, ManualClock,
-    Model, NullSink, Output, Pipeline, PipelineConfig, Reason, ThresholdSource, WatchdogCalibrator,
-    WatchdogConfig, ALL_FAULTS,
+    offline, spawn_capture, CaptureConfig, Event, EventKind, Fault, ManualClock, Model, NullSink,
+    Output, Pipeline, PipelineConfig, Reason, WatchdogCalibrator, WatchdogConfig, ALL_FAULTS,
 };
 use proptest::prelude::*;
 
-const FS: u32 = 9600;
-const CARRIER: f64 = 1900.0;
+mod common;
+
+use common::{CARRIER, FS};
+
 /// 5 ms check chunks at 9.6 kHz.
 const CHUNK: u64 = 48;
 
+/// The tiny CNN with a detector that never fires (threshold 1.0): every stop is a
+/// fault's.
 fn tiny_model() -> Model {
-    let fe = FrontEndConfig {
-        warmup_s: 0.005,
-        ..FrontEndConfig::for_signal(f64::from(FS), CARRIER)
-    };
-    let cfg = CnnConfig {
-        sample_rate_hz: f64::from(FS),
-        carrier_hz: CARRIER,
-        front_end: Some(fe),
-        window: 96,
-        context: 960,
-        layers: 2,
-        channels: 4,
-        ..CnnConfig::paper()
-    };
-    let cnn = CnnModel::new(&cfg, 1, &Device::Cpu).unwrap();
-    // threshold 1.0: the detector never sees an obstacle, so every stop is a fault's
-    let det = DetectorInfo {
-        detector: DetectorConfig {
-            threshold: 1.0,
-            ..DetectorConfig::default()
-        },
-        threshold_source: ThresholdSource::Given,
-        ..DetectorInfo::default()
-    };
-    Model::new(cnn, det).unwrap()
+    common::tiny_model(1.0, 1)
 }
 
 /// A 0.3-amplitude carrier with a slow wobble and noise of 0.005 RMS.

@@ -75,6 +75,9 @@ pub struct Outcome {
     pub errors: usize,
     /// Injections that cleared again after the fault (recovery).
     pub recovered: usize,
+    /// Injections whose recording went on long enough after the fault to clear (the
+    /// hold and a decision whose 0.61 s input lies after the fault, plus one 0.1 s hop).
+    pub with_room: usize,
     /// Stream-time latencies of the stops, ms.
     pub latencies_ms: Vec<f64>,
     /// What went wrong, for the report.
@@ -159,7 +162,12 @@ fn fault_of(kind: &str, rng: &mut Rng) -> InjectedFault {
         },
         "non-finite" => InjectedFault::NonFinite,
         "dc-drift" => InjectedFault::DcDrift {
-            offset: rng.uniform(0.1, 0.4) * if rng.next().is_multiple_of(2) { 1.0 } else { -1.0 },
+            offset: rng.uniform(0.1, 0.4)
+                * if rng.next().is_multiple_of(2) {
+                    1.0
+                } else {
+                    -1.0
+                },
         },
         "dropped-blocks" => InjectedFault::DroppedBlocks,
         "repeated-block" => InjectedFault::RepeatedBlock,
@@ -282,6 +290,12 @@ fn inject_one(
     {
         out.recovered += 1;
     }
+    // room to clear: the hold and a decision whose input (0.61 s) is all after the
+    // fault, plus one 0.1 s hop
+    let after_s = (p.stats().samples as f64 - fault_end as f64) / fs;
+    if after_s >= watchdog.clear_after_s.max(0.61) + 0.1 {
+        out.with_room += 1;
+    }
 }
 
 /// Every kind over seeds `1..=seeds`.
@@ -354,11 +368,11 @@ pub fn healthy(seeds: u64) -> (u64, f64, Vec<String>) {
 /// The markdown table of `docs/reliability.md`.
 pub fn table(outcomes: &[Outcome], healthy: (u64, f64)) -> String {
     let mut s = String::from(
-        "| fault | injections | stops in time (≤ 50 ms, right reason) | worst latency | median latency | clears during the fault | recovered after |\n|---|---|---|---|---|---|---|\n",
+        "| fault | injections | stops in time (≤ 50 ms, right reason) | worst latency | median latency | clears during the fault | cleared after it (of those with room to) |\n|---|---|---|---|---|---|---|\n",
     );
     for o in outcomes {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.1} ms | {:.1} ms | {} | {} |\n",
+            "| {} | {} | {} | {:.1} ms | {:.1} ms | {} | {} ({}) |\n",
             if o.kind == "repeated-block" {
                 "`fault:dropped-blocks` (a repeated block)".to_string()
             } else {
@@ -369,7 +383,8 @@ pub fn table(outcomes: &[Outcome], healthy: (u64, f64)) -> String {
             o.worst_ms(),
             o.median_ms(),
             o.early_clears,
-            o.recovered
+            o.recovered,
+            o.with_room
         ));
     }
     let (faults, hours) = healthy;

@@ -1,0 +1,460 @@
+//! A candle-free f32 inference engine for the CNN's eval-mode forward pass.
+//!
+//! [`Engine::from_model`] copies the weights of a [`CnnModel`] out into plain `Vec<f32>`
+//! and folds every batch norm into the convolution before it. The network is
+//! `conv (no bias) -> batch norm -> ReLU` per block (see [`crate::model`]), so batch norm
+//! sits directly after a linear map and folds exactly: with
+//! `s[o] = gamma[o] / sqrt(running_var[o] + bn_eps)`,
+//! `w'[o, c, k] = w[o, c, k] * s[o]` and `b'[o] = beta[o] - running_mean[o] * s[o]`
+//! (the convolution has no bias of its own), computed in f64 and rounded once to f32.
+//! ReLU then follows the folded convolution as an epilogue.
+//!
+//! Layout: activations are kept **time-major** (`[t][channel]`) in zero-padded buffers,
+//! so the im2col matrix of a convolution is a strided view of the padded input
+//! (row `t` starts at `t * stride * cin` and runs `kernel * cin` values, rows overlap)
+//! and each layer is one GEMM `[L_out, kernel * cin] x [kernel * cin, cout]` through
+//! faer (safe API over its x86-64 AVX-512 / AVX2 kernels, chosen at run time). The
+//! linear head's weights are permuted once to the time-major flatten order, so the
+//! result equals candle's `c * T_L + t` flatten; softmax is `1 / (1 + exp(l0 - l1))`.
+//!
+//! Batches: on one thread the windows of a batch run one after another (each layer's
+//! working set then stays in the L2 cache; per window it measured no slower than one
+//! GEMM over the whole batch, within the noise of a shared machine). With
+//! [`EngineConfig::threads`] > 1 the whole batch is one GEMM per layer (more rows to
+//! split between threads): each window's padded block is rounded up to a multiple of
+//! the stride so that the batch is still one strided view, and the few rows between
+//! windows are computed and discarded. The forward pass itself never touches candle.
+//!
+//! Allocation: [`Workspace::new`] allocates every intermediate buffer and
+//! [`Engine::forward`] creates no `Vec` or other heap object itself (its error values
+//! aside). faer's x86 GEMM packs its operands into a thread-local buffer that it
+//! allocates on its first call on each thread, so the first forward per thread is not
+//! allocation-free; later ones are.
+//!
+//! ```
+//! use lsw_nn::engine::{Engine, EngineConfig, Workspace};
+//! use lsw_nn::{CnnConfig, CnnModel, Device};
+//! # fn main() -> lsw_nn::Result<()> {
+//! let cfg = CnnConfig { window: 64, context: 128, layers: 3, channels: 8, ..CnnConfig::paper() };
+//! let model = CnnModel::new(&cfg, 42, &Device::Cpu)?;
+//! let engine = Engine::from_model(&model)?;
+//! let mut ws = Workspace::new(&engine, 4);
+//! let windows = vec![0.1f32; 4 * engine.window_len()];
+//! let mut p = [0.0f32; 4];
+//! engine.forward(&windows, 4, &mut ws, &mut p)?;
+//! let want = model.score_windows(&windows)?;
+//! assert!(p.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-4));
+//! # Ok(())
+//! # }
+//! ```
+
+use std::sync::Arc;
+
+use candle_core::{Device, Tensor};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use crate::error::{check_finite, check_len, NnError, Result};
+use crate::model::{CnnModel, N_CLASSES};
+
+/// Settings of an [`Engine`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EngineConfig {
+    /// Threads of the GEMMs: 1 runs on the calling thread (no parallelism); `n > 1`
+    /// runs each GEMM on an engine-owned rayon pool of `n` threads. Must be >= 1.
+    pub threads: usize,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        Self { threads: 1 }
+    }
+}
+
+/// One folded convolution block (`conv + batch norm`, then ReLU).
+#[derive(Debug, Clone)]
+struct ConvLayer {
+    cin: usize,
+    cout: usize,
+    kernel: usize,
+    stride: usize,
+    padding: usize,
+    l_in: usize,
+    l_out: usize,
+    /// Rows per window in this layer's padded input buffer: `l_in + 2 padding` rounded
+    /// up to a multiple of `stride`.
+    rows: usize,
+    /// `[kernel * cin, cout]` row-major: `w[(k * cin + c) * cout + o] = w'[o, c, k]`.
+    w: Vec<f32>,
+    /// `[cout]`, the folded bias.
+    b: Vec<f32>,
+}
+
+impl ConvLayer {
+    /// GEMM rows per window (`rows / stride`), of which the first `l_out` are kept.
+    fn m_per_window(&self) -> usize {
+        self.rows / self.stride
+    }
+
+    /// GEMM rows for `batch` windows (the last window's discarded rows are not computed).
+    fn m_rows(&self, batch: usize) -> usize {
+        batch.saturating_sub(1) * self.m_per_window() + self.l_out
+    }
+
+    /// Length of the padded input buffer for `batch` windows: `batch * rows` plus slack
+    /// so that the strided im2col view of the last row stays inside.
+    fn input_len(&self, batch: usize) -> usize {
+        (batch * self.rows + self.kernel.saturating_sub(self.stride)) * self.cin
+    }
+}
+
+/// The CNN's eval-mode forward pass on plain f32 buffers, batch norm folded.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    in_channels: usize,
+    window: usize,
+    layers: Vec<ConvLayer>,
+    /// `[N_CLASSES][l_last * channels]`, time-major (`t * channels + c`).
+    head_w: Vec<f32>,
+    head_b: [f32; N_CLASSES],
+    threads: usize,
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+/// Preallocated buffers of [`Engine::forward`] for up to `max_batch` windows.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    max_batch: usize,
+    /// The geometry it was made for: `(cin, cout, l_in, rows, kernel, stride, padding)`
+    /// per layer.
+    geometry: Vec<[usize; 7]>,
+    /// Per layer: its zero-padded, time-major input; the last entry is the head's input
+    /// `[batch][l_last][channels]`.
+    acts: Vec<Vec<f32>>,
+    /// GEMM output of the current layer, `[m_rows][cout]`.
+    dst: Vec<f32>,
+}
+
+fn geometry(layers: &[ConvLayer]) -> impl Iterator<Item = [usize; 7]> + '_ {
+    layers
+        .iter()
+        .map(|l| [l.cin, l.cout, l.l_in, l.rows, l.kernel, l.stride, l.padding])
+}
+
+impl Workspace {
+    /// Buffers for `engine` and batches of up to `max_batch` windows (at least 1).
+    pub fn new(engine: &Engine, max_batch: usize) -> Self {
+        let max_batch = max_batch.max(1);
+        let mut acts: Vec<Vec<f32>> = engine
+            .layers
+            .iter()
+            .map(|l| vec![0.0; l.input_len(max_batch)])
+            .collect();
+        let dst_len = engine
+            .layers
+            .iter()
+            .map(|l| l.m_rows(max_batch) * l.cout)
+            .max()
+            .unwrap_or(0);
+        acts.push(vec![0.0; max_batch * engine.head_w.len() / N_CLASSES]);
+        Self {
+            max_batch,
+            geometry: geometry(&engine.layers).collect(),
+            acts,
+            dst: vec![0.0; dst_len],
+        }
+    }
+
+    /// The largest batch this workspace holds.
+    pub fn max_batch(&self) -> usize {
+        self.max_batch
+    }
+}
+
+/// A variable's values as f32 on the CPU, checked against the expected length.
+fn values(model: &CnnModel, name: &str, expected: usize) -> Result<Vec<f32>> {
+    let vars = model.vars()?;
+    let var = vars
+        .iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, v)| v)
+        .ok_or_else(|| NnError::InvalidData {
+            reason: format!("model has no tensor {name}"),
+        })?;
+    let t: Tensor = var.as_tensor().to_device(&Device::Cpu)?;
+    let v = t.flatten_all()?.to_vec1::<f32>()?;
+    if v.len() != expected {
+        return Err(NnError::InvalidData {
+            reason: format!("{name}: {} values, expected {expected}", v.len()),
+        });
+    }
+    Ok(v)
+}
+
+impl Engine {
+    /// The engine for `model` on one thread (see [`Engine::with_config`]).
+    ///
+    /// # Errors
+    /// An invalid model config, a missing or mis-sized tensor, candle errors.
+    pub fn from_model(model: &CnnModel) -> Result<Self> {
+        Self::with_config(model, EngineConfig::default())
+    }
+
+    /// Copy the weights out of `model` (eval mode: batch norm with its running
+    /// statistics, folded into the convolutions) and set up `config.threads` threads.
+    ///
+    /// # Errors
+    /// `threads == 0` or a thread pool that cannot start, an invalid model config, a
+    /// missing or mis-sized tensor, candle errors.
+    pub fn with_config(model: &CnnModel, config: EngineConfig) -> Result<Self> {
+        let cfg = model.config();
+        cfg.validate()?;
+        if config.threads == 0 {
+            return Err(NnError::invalid("threads", 0.0, "must be >= 1"));
+        }
+        let lens = cfg.layer_lengths()?;
+        let (kernel, stride, padding, ch) = (cfg.kernel, cfg.stride, cfg.padding, cfg.channels);
+        let mut layers = Vec::with_capacity(cfg.layers);
+        let mut cin = cfg.in_channels();
+        let mut l_in = cfg.window;
+        for (i, &l_out) in lens.iter().enumerate() {
+            let n = i + 1;
+            let w = values(model, &format!("conv{n}.weight"), ch * cin * kernel)?;
+            let gamma = values(model, &format!("bn{n}.weight"), ch)?;
+            let beta = values(model, &format!("bn{n}.bias"), ch)?;
+            let mean = values(model, &format!("bn{n}.running_mean"), ch)?;
+            let var = values(model, &format!("bn{n}.running_var"), ch)?;
+            let scale: Vec<f64> = gamma
+                .iter()
+                .zip(&var)
+                .map(|(&g, &v)| f64::from(g) / (f64::from(v) + cfg.bn_eps).sqrt())
+                .collect();
+            let mut wf = vec![0.0f32; kernel * cin * ch];
+            for o in 0..ch {
+                for c in 0..cin {
+                    for k in 0..kernel {
+                        wf[(k * cin + c) * ch + o] =
+                            (f64::from(w[(o * cin + c) * kernel + k]) * scale[o]) as f32;
+                    }
+                }
+            }
+            let bf: Vec<f32> = (0..ch)
+                .map(|o| (f64::from(beta[o]) - f64::from(mean[o]) * scale[o]) as f32)
+                .collect();
+            let padded = l_in + 2 * padding;
+            layers.push(ConvLayer {
+                cin,
+                cout: ch,
+                kernel,
+                stride,
+                padding,
+                l_in,
+                l_out,
+                rows: padded.div_ceil(stride) * stride,
+                w: wf,
+                b: bf,
+            });
+            cin = ch;
+            l_in = l_out;
+        }
+        let t_last = l_in;
+        let hw = values(model, "head.weight", N_CLASSES * ch * t_last)?;
+        let hb = values(model, "head.bias", N_CLASSES)?;
+        // candle flattens [C, T] as c * T + t; the engine's head input is t * C + c.
+        let mut head_w = vec![0.0f32; N_CLASSES * ch * t_last];
+        for j in 0..N_CLASSES {
+            for c in 0..ch {
+                for t in 0..t_last {
+                    head_w[j * ch * t_last + t * ch + c] = hw[j * ch * t_last + c * t_last + t];
+                }
+            }
+        }
+        let pool = if config.threads > 1 {
+            let p = rayon::ThreadPoolBuilder::new()
+                .num_threads(config.threads)
+                .build()
+                .map_err(|e| NnError::invalid("threads", config.threads as f64, e.to_string()))?;
+            Some(Arc::new(p))
+        } else {
+            None
+        };
+        Ok(Self {
+            in_channels: cfg.in_channels(),
+            window: cfg.window,
+            layers,
+            head_w,
+            head_b: [hb[0], hb[1]],
+            threads: config.threads,
+            pool,
+        })
+    }
+
+    /// Input channels per window.
+    pub fn in_channels(&self) -> usize {
+        self.in_channels
+    }
+
+    /// Samples per channel of a window.
+    pub fn window(&self) -> usize {
+        self.window
+    }
+
+    /// Values per window: `in_channels * window`.
+    pub fn window_len(&self) -> usize {
+        self.in_channels * self.window
+    }
+
+    /// The GEMM threads.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// p(obstacle) of each of `batch` windows into `out`, exactly what
+    /// [`CnnModel::score_windows_into`] computes (eval mode) up to f32 rounding.
+    ///
+    /// `input` is `batch x in_channels x window` values, channel-major per window (the
+    /// layout of [`CnnModel::score_windows`]); `out` holds `batch` values. Allocates
+    /// nothing.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`] for `batch == 0`, a batch above
+    /// [`Workspace::max_batch`] or a workspace made for another network;
+    /// [`NnError::LengthMismatch`] for `input` or `out` of the wrong length;
+    /// [`NnError::NonFinite`] for a NaN or infinite input value.
+    pub fn forward(
+        &self,
+        input: &[f32],
+        batch: usize,
+        ws: &mut Workspace,
+        out: &mut [f32],
+    ) -> Result<()> {
+        if batch == 0 {
+            return Err(NnError::invalid("batch", 0.0, "must be >= 1"));
+        }
+        if batch > ws.max_batch {
+            return Err(NnError::invalid(
+                "batch",
+                batch as f64,
+                format!("exceeds the workspace's max_batch ({})", ws.max_batch),
+            ));
+        }
+        if ws.acts.len() != self.layers.len() + 1
+            || !geometry(&self.layers).eq(ws.geometry.iter().copied())
+        {
+            return Err(NnError::invalid(
+                "workspace",
+                f64::NAN,
+                "made for a network of another shape",
+            ));
+        }
+        check_len(
+            "input",
+            batch.saturating_mul(self.window_len()),
+            input.len(),
+        )?;
+        check_len("out", batch, out.len())?;
+        check_finite("input", input)?;
+        if self.pool.is_none() {
+            // One thread: window by window, so that each layer's working set stays in
+            // cache.
+            for (x, p) in input
+                .chunks_exact(self.window_len())
+                .zip(out.chunks_exact_mut(1))
+            {
+                self.run(x, 1, ws, p);
+            }
+        } else {
+            self.run(input, batch, ws, out);
+        }
+        Ok(())
+    }
+
+    /// The forward pass on checked arguments (`batch <= ws.max_batch`, matching
+    /// lengths and workspace).
+    fn run(&self, input: &[f32], batch: usize, ws: &mut Workspace, out: &mut [f32]) {
+        // Input [b][c][t] -> time-major padded rows of layer 1 (padding rows stay zero).
+        if let Some(first) = self.layers.first() {
+            let a0 = &mut ws.acts[0];
+            let cin = first.cin;
+            for (b, win) in input.chunks_exact(self.window_len()).enumerate() {
+                let base = (b * first.rows + first.padding) * cin;
+                for (c, chan) in win.chunks_exact(self.window).enumerate() {
+                    for (t, &v) in chan.iter().enumerate() {
+                        a0[base + t * cin + c] = v;
+                    }
+                }
+            }
+        }
+
+        let par = if self.threads > 1 {
+            Par::rayon(self.threads)
+        } else {
+            Par::Seq
+        };
+        for (i, layer) in self.layers.iter().enumerate() {
+            let m = layer.m_rows(batch);
+            let kc = layer.kernel * layer.cin;
+            let cout = layer.cout;
+            let (head, tail) = ws.acts.split_at_mut(i + 1);
+            let src = &head[i][..layer.input_len(batch)];
+            let dst = &mut ws.dst[..m * cout];
+            let a = MatRef::from_row_major_slice_with_stride(src, m, kc, layer.stride * layer.cin);
+            let w = MatRef::from_row_major_slice(&layer.w, kc, cout);
+            let d = MatMut::from_row_major_slice_mut(dst, m, cout);
+            match &self.pool {
+                Some(pool) => pool.install(|| matmul(d, Accum::Replace, a, w, 1.0f32, par)),
+                None => matmul(d, Accum::Replace, a, w, 1.0f32, par),
+            }
+            // Epilogue: bias + ReLU into the next layer's padded input (or the head's).
+            let (next_rows, next_pad) = match self.layers.get(i + 1) {
+                Some(n) => (n.rows, n.padding),
+                None => (layer.l_out, 0),
+            };
+            let next = &mut tail[0];
+            let mpw = layer.m_per_window();
+            for b in 0..batch {
+                let src_rows = &ws.dst[b * mpw * cout..(b * mpw + layer.l_out) * cout];
+                let start = (b * next_rows + next_pad) * cout;
+                let dst_rows = &mut next[start..start + layer.l_out * cout];
+                for (drow, srow) in dst_rows
+                    .chunks_exact_mut(cout)
+                    .zip(src_rows.chunks_exact(cout))
+                {
+                    for ((d, &s), &bias) in drow.iter_mut().zip(srow).zip(&layer.b) {
+                        *d = (s + bias).max(0.0);
+                    }
+                }
+            }
+        }
+
+        // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
+        let h = self.head_w.len() / N_CLASSES;
+        let (w0, w1) = self.head_w.split_at(h);
+        let x_all = &ws.acts[self.layers.len()];
+        for (b, p) in out.iter_mut().enumerate() {
+            let x = &x_all[b * h..(b + 1) * h];
+            let l0 = dot(w0, x) + self.head_b[0];
+            let l1 = dot(w1, x) + self.head_b[1];
+            *p = 1.0 / (1.0 + (l0 - l1).exp());
+        }
+    }
+}
+
+/// A dot product with 16 independent accumulators (vectorisable).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let ca = a.chunks_exact(16);
+    let cb = b.chunks_exact(16);
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..16 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
