@@ -111,17 +111,49 @@ fn render(
         path: path.display().to_string(),
         reason,
     };
-    match ImageFormat::from_path(path)? {
-        ImageFormat::Png => {
-            let root = BitMapBackend::new(path, (size.width, size.height)).into_drawing_area();
-            draw_png(&root).map_err(err)?;
-            root.present().map_err(|e| err(e.to_string()))
+    let format = ImageFormat::from_path(path)?;
+    // atomically: drawn to a temporary sibling (same extension), synced, renamed over
+    // `path`; on failure the temporary file goes and an existing `path` stays
+    let tmp = temp_sibling(path);
+    let res = (|| {
+        match format {
+            ImageFormat::Png => {
+                let root = BitMapBackend::new(&tmp, (size.width, size.height)).into_drawing_area();
+                draw_png(&root).map_err(err)?;
+                root.present().map_err(|e| err(e.to_string()))?;
+            }
+            ImageFormat::Svg => {
+                let root = SVGBackend::new(&tmp, (size.width, size.height)).into_drawing_area();
+                draw_svg(&root).map_err(err)?;
+                root.present().map_err(|e| err(e.to_string()))?;
+            }
         }
-        ImageFormat::Svg => {
-            let root = SVGBackend::new(path, (size.width, size.height)).into_drawing_area();
-            draw_svg(&root).map_err(err)?;
-            root.present().map_err(|e| err(e.to_string()))
-        }
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| err(e.to_string()))
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res
+}
+
+/// `DIR/.NAME.tmp-PID.EXT` beside `path`: the same folder (an atomic rename) and the
+/// same extension (the backend's format).
+fn temp_sibling(path: &Path) -> std::path::PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "plot".into());
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    let name = format!(".{stem}.tmp-{}{ext}", std::process::id());
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.join(name),
+        _ => std::path::PathBuf::from(name),
     }
 }
 

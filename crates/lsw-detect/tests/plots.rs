@@ -116,3 +116,30 @@ fn plot_errors_are_typed() {
     .unwrap_err();
     assert!(matches!(err, DetectError::Plot { .. }));
 }
+
+#[test]
+fn plots_are_written_atomically() {
+    let dir = out_dir().join("atomic");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let roc = roc();
+    // a successful write replaces an old file completely
+    let path = dir.join("roc.png");
+    std::fs::write(&path, b"old contents").unwrap();
+    plot_roc(&roc, &[], &path, PlotSize::default()).unwrap();
+    assert_eq!(&std::fs::read(&path).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+    // a failed write (the destination is a non-empty folder: the rename fails) leaves
+    // it as it was and no temporary file beside it
+    let blocked = dir.join("blocked.png");
+    std::fs::create_dir_all(blocked.join("inside")).unwrap();
+    assert!(plot_roc(&roc, &[], &blocked, PlotSize::default()).is_err());
+    assert!(blocked.join("inside").is_dir());
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.iter().all(|n| !n.contains(".tmp-")),
+        "a temporary file was left: {names:?}"
+    );
+}

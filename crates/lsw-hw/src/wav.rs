@@ -93,7 +93,8 @@ pub fn read_mono_with_rate(path: impl AsRef<Path>) -> Result<(Vec<f32>, u32)> {
 }
 
 /// Writes `samples` as a mono 32-bit float WAV file at `sample_rate` Hz, replacing
-/// any existing file.
+/// any existing file atomically (through `NAME.partial`, synced and renamed: after a
+/// failure or a kill either the old file or the complete new one is there).
 ///
 /// # Errors
 /// - [`HwError::InvalidParameter`] if `sample_rate` is 0;
@@ -103,12 +104,24 @@ pub fn write_mono(path: impl AsRef<Path>, samples: &[f32], sample_rate: u32) -> 
     let path = path.as_ref();
     check_rate(sample_rate)?;
     check_finite(samples)?;
-    let mut writer = hound::WavWriter::create(path, float_spec(sample_rate))
-        .map_err(|e| HwError::wav(path, e))?;
-    for &s in samples {
-        writer.write_sample(s).map_err(|e| HwError::wav(path, e))?;
+    // atomically: NAME.partial, synced, then renamed over NAME
+    let tmp = partial_path(path);
+    let res = (|| {
+        let mut writer = hound::WavWriter::create(&tmp, float_spec(sample_rate))
+            .map_err(|e| HwError::wav(&tmp, e))?;
+        for &s in samples {
+            writer.write_sample(s).map_err(|e| HwError::wav(&tmp, e))?;
+        }
+        writer.finalize().map_err(|e| HwError::wav(&tmp, e))?;
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| HwError::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| HwError::io(path, e))
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    writer.finalize().map_err(|e| HwError::wav(path, e))
+    res
 }
 
 /// The header of a mono 32-bit float WAV at `sample_rate` Hz.

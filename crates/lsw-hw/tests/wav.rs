@@ -221,3 +221,21 @@ fn zero_rate_is_invalid() {
         "{err:?}"
     );
 }
+
+#[test]
+fn write_mono_is_atomic() {
+    let path = tmp("atomic.wav");
+    std::fs::write(&path, b"old").unwrap();
+    write_mono(&path, &[0.25, -0.5], 96_000).unwrap();
+    assert_eq!(read_mono(&path, Some(96_000)).unwrap(), vec![0.25, -0.5]);
+    assert!(!lsw_hw::wav::partial_path(&path).exists());
+    // the destination is a non-empty folder: the rename fails, nothing else changes
+    let blocked = tmp("blocked.wav");
+    std::fs::create_dir_all(blocked.join("inside")).unwrap();
+    assert!(write_mono(&blocked, &[0.1], 96_000).is_err());
+    assert!(blocked.join("inside").is_dir());
+    assert!(!lsw_hw::wav::partial_path(&blocked).exists());
+    // NaN: refused before anything is written
+    assert!(write_mono(&path, &[f32::NAN], 96_000).is_err());
+    assert_eq!(read_mono(&path, Some(96_000)).unwrap(), vec![0.25, -0.5]);
+}

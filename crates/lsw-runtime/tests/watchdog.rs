@@ -424,3 +424,66 @@ fn offline_runs_ignore_the_wall_clock() {
     assert_eq!(a.events, b.events);
     assert_eq!(a.stats.fault_stops, 0);
 }
+
+#[test]
+fn the_heartbeat_carries_the_fault_reason_to_the_robot() {
+    use lsw_runtime::{HeartbeatConfig, HeartbeatDatagram, HeartbeatState, UdpHeartbeat};
+    // the robot side, raw: every datagram it receives
+    let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    robot
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    let hb = UdpHeartbeat::new(&HeartbeatConfig {
+        target: robot.local_addr().unwrap(),
+        ..HeartbeatConfig::default()
+    })
+    .unwrap();
+    let model = tiny_model();
+    let clock = ManualClock::new();
+    let rec = MemoryRecorder::new(signal(FS as usize * 3, 11), FS, 96).unwrap();
+    let inj = Injection {
+        fault: InjectedFault::Clipping { gain: 8.0 },
+        start: 15_000,
+        len: 2_000,
+    };
+    let injector = FaultInjector::new(rec, inj, clock.clone(), 11);
+    let config = PipelineConfig {
+        block_len: 96,
+        watchdog: Some(calibrated()),
+        ..PipelineConfig::default()
+    };
+    let sink = injector.sink(hb);
+    let mut p = Pipeline::new(injector, &model, &config, sink)
+        .unwrap()
+        .with_clock(clock);
+    let mut events = Vec::new();
+    p.run(&mut |o| {
+        if let Output::Event(e) = o {
+            events.push((e.kind, e.reason.as_str().to_string()));
+        }
+    })
+    .unwrap();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 1024];
+    while let Ok(n) = robot.recv(&mut buf) {
+        got.push(HeartbeatDatagram::parse(&buf[..n]).unwrap());
+    }
+    // every change is sent at once: the robot hears the same stops and clears, with
+    // the same reasons, in the same order
+    let mut changes: Vec<(HeartbeatState, Option<String>)> = Vec::new();
+    for d in &got {
+        let c = (d.state, d.reason.clone());
+        if changes.last() != Some(&c) {
+            changes.push(c);
+        }
+    }
+    let want: Vec<(HeartbeatState, Option<String>)> =
+        std::iter::once((HeartbeatState::Stop, Some("starting".to_string())))
+            .chain(events.iter().map(|(k, r)| match k {
+                EventKind::Stop => (HeartbeatState::Stop, Some(r.clone())),
+                EventKind::Clear => (HeartbeatState::Clear, None),
+            }))
+            .collect();
+    assert_eq!(changes, want, "{events:?}");
+    assert!(want.contains(&(HeartbeatState::Stop, Some("fault:clipping".into()))));
+}
