@@ -123,6 +123,7 @@ fn the_model_folder_holds_checkpoint_front_end_detector_and_report() {
         "config.json",
         "training.json",
         "detector.json",
+        "watchdog.json",
         "report.json",
     ] {
         assert!(f.model.join(file).is_file(), "{file}");
@@ -140,6 +141,19 @@ fn the_model_folder_holds_checkpoint_front_end_detector_and_report() {
     assert!(["validation_knee", "paper"].contains(&det["threshold_source"].as_str().unwrap()));
     let model = lsw_runtime::Model::load(&f.model).unwrap();
     assert_eq!(model.cnn().config().channels, 4);
+    // the watchdog calibrated from the training recordings: its carrier band holds the
+    // levels those recordings showed (report.json), with the calibration's margins
+    let wd = model.watchdog().expect("a calibrated watchdog");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(f.model.join("report.json")).unwrap())
+            .unwrap();
+    let stats = &rep["watchdog"]["stats"];
+    let lo = stats["carrier_rms_min"].as_f64().unwrap();
+    let hi = stats["carrier_rms_max"].as_f64().unwrap();
+    assert!(lo > 0.0 && lo <= hi, "{stats}");
+    assert!((wd.carrier_min_rms - lo / 4.0).abs() < 1e-12);
+    assert!((wd.carrier_max_rms - (hi * 4.0).min(1.0)).abs() < 1e-12);
+    assert!(rep["watchdog"]["recordings"].as_u64().unwrap() >= 1);
 }
 
 #[test]

@@ -547,6 +547,56 @@ fn calibrate_chooses_a_carrier_inside_the_sweep_band() {
     assert!(v["paper_carrier"].is_null());
 }
 
+#[test]
+fn calibrate_with_healthy_recordings_reports_and_writes_the_watchdog() {
+    let (sweep, noise) = sweep_and_noise();
+    let c = f(&json(&calibrate(sweep, noise, &["--json"])), "carrier_hz");
+    // a healthy recording: a 0.2-amplitude tone at the chosen carrier, so |z| = 0.2
+    let dir = scratch("watchdog");
+    let healthy = dir.join("healthy.wav");
+    lsw_hw::wav::write_mono(&healthy, &tone(0.2, c, 1.0, FS), FS).unwrap();
+    let out = dir.join("watchdog.json");
+    let v = json(&calibrate(
+        sweep,
+        noise,
+        &[
+            "--healthy",
+            healthy.to_str().unwrap(),
+            "--watchdog-out",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+    ));
+    let w = &v["watchdog"];
+    let stats = &w["stats"];
+    assert!(
+        (f(stats, "carrier_rms_min") / 0.2 - 1.0).abs() < 0.02,
+        "{w}"
+    );
+    assert!(
+        (f(stats, "raw_std_min") / (0.2 / 2f64.sqrt()) - 1.0).abs() < 0.02,
+        "{w}"
+    );
+    let cfg = &w["config"];
+    assert!((f(cfg, "carrier_min_rms") - f(stats, "carrier_rms_min") / 4.0).abs() < 1e-12);
+    assert!((f(cfg, "disconnect_rms") - f(stats, "raw_std_min") / 1000.0).abs() < 1e-12);
+    assert!((f(w, "duration_s") - 1.0).abs() < 1e-9);
+    // the file holds the same thresholds, as a WatchdogConfig a model folder takes
+    let written: lsw_runtime::WatchdogConfig =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let reported: lsw_runtime::WatchdogConfig = serde_json::from_value(cfg.clone()).unwrap();
+    assert_eq!(written, reported);
+    written.validate().unwrap();
+    // --watchdog-out needs --healthy; a silent "healthy" recording has no carrier
+    let o = calibrate(sweep, noise, &["--watchdog-out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--healthy"), "{}", stderr(&o));
+    let silent = dir.join("silent.wav");
+    lsw_hw::wav::write_mono(&silent, &vec![0.0; FS as usize], FS).unwrap();
+    let o = calibrate(sweep, noise, &["--healthy", silent.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+}
+
 /// Runs `args` in a folder holding the inputs; checks the exit code, that the error
 /// starts with `error:` and names the problem (`needle`; one line for our own errors,
 /// exit 1, clap's layout for its parse errors, exit 2), that nothing panicked, and that
