@@ -178,8 +178,7 @@ impl<R: Recorder> FaultInjector<R> {
         (v as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
-    fn modify(&mut self, info: &BlockInfo, buf: &mut [f32]) {
-        let inj = self.injection();
+    fn modify(&mut self, inj: &Injection, info: &BlockInfo, buf: &mut [f32]) {
         for (i, v) in buf.iter_mut().enumerate() {
             let s = info.first_sample + i as u64;
             if !inj.covers(s) {
@@ -245,7 +244,7 @@ impl<R: Recorder> Recorder for FaultInjector<R> {
                     self.clock.advance(delay);
                 }
             }
-            self.modify(&info, &mut buf[..info.len]);
+            self.modify(&inj, &info, &mut buf[..info.len]);
             let out = BlockInfo {
                 sequence: self.sequence,
                 dropped: info.dropped + self.pending_drop,

@@ -210,7 +210,9 @@ pub struct Pipeline<R, S> {
     zeros: Vec<f32>,
     z: Vec<Complex32>,
     probs: Vec<f32>,
-    /// A block's faults: (analytic samples before it, fault, at sample).
+    /// A block's faults: (analytic samples before it, fault, at sample). Sized in
+    /// `new` for one raw and one carrier fault per check chunk of a block, so pushing
+    /// never reallocates.
     pending: Vec<(usize, Fault, u64)>,
     /// What the robot is told.
     state: State,
@@ -492,18 +494,12 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                 let m = (k + made - i).min(self.watchdog.analytic_to_boundary());
                 let pending = &mut self.pending;
                 self.watchdog
-                    .check_analytic(&self.z[i..i + m], &mut |f, at| {
-                        if pending.len() < pending.capacity() {
-                            pending.push((i + m, f, at));
-                        }
-                    });
+                    .check_analytic(&self.z[i..i + m], &mut |f, at| pending.push((i + m, f, at)));
                 i += m;
             }
             k += made;
             if let Some((f, at)) = raw_fault {
-                if self.pending.len() < self.pending.capacity() {
-                    self.pending.push((k, f, at));
-                }
+                self.pending.push((k, f, at));
             }
             off += n;
         }

@@ -664,6 +664,7 @@ impl WatchdogCalibrator {
             let ms = c.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>() / len as f64;
             self.carrier.push(ms.sqrt());
         }
+        let clip = WatchdogConfig::default().clip_level as f32;
         for c in x.chunks_exact(len) {
             let n = len as f64;
             let mean = c.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
@@ -674,7 +675,6 @@ impl WatchdogCalibrator {
                 / n;
             self.raw_std.push(var.sqrt());
             self.means.push(mean);
-            let clip = WatchdogConfig::default().clip_level as f32;
             let clipped = c.iter().filter(|v| v.abs() >= clip).count() as u32;
             self.clipped_max = self.clipped_max.max(clipped);
             for &v in c {

@@ -442,10 +442,7 @@ fn calibrate_watchdog(args: &Args, fs: u32, carrier_hz: f64) -> Result<WatchdogR
     let (stats, config) = cal.finish().context("watchdog calibration")?;
     if let Some(p) = &args.watchdog_out {
         let text = serde_json::to_string_pretty(&config).context("watchdog JSON")?;
-        util::write_atomic(p, |w| {
-            w.write_all(text.as_bytes())?;
-            Ok(())
-        })?;
+        util::write_string_atomic(p, &text)?;
     }
     Ok(WatchdogReport {
         files: args

@@ -10,9 +10,6 @@ use serde::Serialize;
 
 use crate::util;
 
-/// Most samples a WAV file may declare (the RIFF limit of 32-bit float mono).
-const MAX_WAV_SAMPLES: u64 = (u32::MAX / 4) as u64;
-
 /// Checks that `v` is finite and within `[lo, hi]`, naming `flag`.
 pub(crate) fn check_flag(flag: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     util::check_number(flag, v, lo, hi, "").map(|_| ())
@@ -39,18 +36,9 @@ pub(crate) fn read_recording(path: &Path) -> Result<(Vec<f32>, u32)> {
     if !meta.is_file() {
         bail!("{shown}: not a file");
     }
-    let reader = hound::WavReader::open(path)
-        .map_err(|e| anyhow!("{shown}: not a readable WAV file ({e})"))?;
-    let spec = reader.spec();
-    let declared = u64::from(reader.len());
-    let bytes = declared * u64::from(spec.bits_per_sample.div_ceil(8));
-    if declared > MAX_WAV_SAMPLES || bytes > meta.len() {
-        bail!(
-            "{shown}: the WAV header declares {declared} samples, more than the file's {} bytes hold (truncated?)",
-            meta.len()
-        );
-    }
-    drop(reader);
+    // only for the message: lsw-hw refuses a header that declares more than the file
+    // holds (or more than a WAV can), before it allocates
+    hound::WavReader::open(path).map_err(|e| anyhow!("{shown}: not a readable WAV file ({e})"))?;
     let (x, rate) = lsw_hw::wav::read_mono_with_rate(path)
         .map_err(|e| anyhow!("{}", e).context(format!("{shown}: cannot read the recording")))?;
     if x.is_empty() {
