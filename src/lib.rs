@@ -9,7 +9,7 @@
 //! | [`dsp`] | `lsw-dsp` | band-pass, analytic signal, envelope and phase, CUSUM, scalogram, spectra |
 //! | [`hw`] | `lsw-hw` | exciter, recorder, stop-sink and joint-state traits; WAV; dataset format |
 //! | [`sim`] | `lsw-sim` | the physics-grounded rig simulator |
-//! | [`nn`] | `lsw-nn` | the paper's 1D CNN (candle): training, checkpoints, inference; the RBF-SVM baseline |
+//! | [`nn`] | `lsw-nn` | the paper's 1D CNN: candle-free inference engine, checkpoints; training with candle (feature `train`, on by default); the RBF-SVM baseline |
 //! | [`detect`] | `lsw-detect` | sliding-window and CUSUM detectors, ROC, evaluation protocol |
 //! | [`runtime`] | `lsw-runtime` | the streaming `Pipeline` (recorder → front end → CNN → detector → stop sink), model folders, the UDP heartbeat |
 //!

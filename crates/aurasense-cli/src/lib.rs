@@ -50,6 +50,8 @@ pub enum Command {
     Record(cmd::record::Args),
     /// Time the CNN forward pass on this machine.
     Bench(cmd::bench::Args),
+    /// Calibrate a model's int8 path on recordings (writes its int8.json).
+    Quantize(cmd::quantize::Args),
 }
 
 /// Runs one parsed subcommand.
@@ -68,6 +70,7 @@ pub fn execute(command: Command) -> anyhow::Result<()> {
         Command::Run(a) => cmd::run::run(a),
         Command::Record(a) => cmd::record::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        Command::Quantize(a) => cmd::quantize::run(a),
     }
 }
 

@@ -143,6 +143,11 @@ pub fn progress(len: u64, msg: &str, hidden: bool) -> ProgressBar {
     pb
 }
 
+/// Parses `--precision`: `f32` or `int8`.
+pub fn parse_precision(s: &str) -> std::result::Result<lsw_runtime::Precision, String> {
+    s.parse().map_err(|e: lsw_nn::NnError| e.to_string())
+}
+
 /// Upper bound on `--threads`.
 pub const MAX_THREADS: usize = 256;
 

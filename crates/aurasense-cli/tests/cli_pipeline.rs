@@ -124,6 +124,7 @@ fn the_model_folder_holds_checkpoint_front_end_detector_and_report() {
         "training.json",
         "detector.json",
         "watchdog.json",
+        "int8.json",
         "report.json",
     ] {
         assert!(f.model.join(file).is_file(), "{file}");
@@ -140,7 +141,7 @@ fn the_model_folder_holds_checkpoint_front_end_detector_and_report() {
     assert!((0.0..=1.0).contains(&t));
     assert!(["validation_knee", "paper"].contains(&det["threshold_source"].as_str().unwrap()));
     let model = lsw_runtime::Model::load(&f.model).unwrap();
-    assert_eq!(model.cnn().config().channels, 4);
+    assert_eq!(model.config().channels, 4);
     // the watchdog calibrated from the training recordings: its carrier band holds the
     // levels those recordings showed (report.json), with the calibration's margins
     let wd = model.watchdog().expect("a calibrated watchdog");
@@ -601,11 +602,139 @@ fn bench_reports_its_figures_as_json() {
     ]);
     let j: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let keys: Vec<&String> = j.as_object().unwrap().keys().collect();
-    assert_eq!(keys.len(), 4);
+    assert_eq!(keys.len(), 7);
     assert!(j["ms_per_window"].as_f64().unwrap() > 0.0);
     assert!(j["gflops"].as_f64().unwrap() > 0.0);
     assert_eq!(j["threads"], 1);
     assert_eq!(j["batch"], 2);
+    assert_eq!(j["precision"], "f32");
+    assert_eq!(j["kernel"], "faer");
+    assert_eq!(j["backend"], "engine");
+    // int8 on the model's calibration, on the kernel CPUID chose, then the portable one
+    for kernel in [None, Some("portable")] {
+        let mut args = vec![
+            "bench",
+            "--model",
+            f.model.to_str().unwrap(),
+            "--seconds",
+            "0.2",
+            "--precision",
+            "int8",
+            "--json",
+        ];
+        if let Some(k) = kernel {
+            args.extend(["--kernel", k]);
+        }
+        let j: serde_json::Value = serde_json::from_str(ok(&args).trim()).unwrap();
+        assert_eq!(j["precision"], "int8");
+        let available: Vec<&str> = lsw_nn::engine::Kernel::available()
+            .into_iter()
+            .map(|k| k.name())
+            .collect();
+        let k = j["kernel"].as_str().unwrap();
+        assert!(available.contains(&k), "{k} not in {available:?}");
+        if let Some(want) = kernel {
+            assert_eq!(k, want);
+        } else {
+            assert_eq!(k, lsw_nn::engine::Kernel::detect().name());
+        }
+    }
+    let (code, msg) = fails(&["bench", "--preset", "fast", "--kernel", "portable"]);
+    assert_eq!(code, 1);
+    assert!(msg.contains("--precision int8"), "{msg}");
+}
+
+/// The int8 path through the CLI: `train` calibrated it on the training day, `score
+/// --precision int8` gives the same windows with probabilities close to f32's, and
+/// `quantize` rewrites the calibration from the same recordings.
+#[test]
+fn int8_scores_track_f32_and_quantize_recalibrates() {
+    let f = fixture();
+    let (wav, _) = negative_wav(f);
+    let score = |precision: &str, model: &Path| {
+        let out = f.dir.join(format!(
+            "scores-{precision}-{}.csv",
+            model.file_name().unwrap().to_string_lossy()
+        ));
+        ok(&[
+            "score",
+            &s(&wav),
+            "--model",
+            &s(model),
+            "--out",
+            &s(&out),
+            "--precision",
+            precision,
+        ]);
+        csv(&out).1
+    };
+    let a = score("f32", &f.model);
+    let b = score("int8", &f.model);
+    assert_eq!(a.len(), b.len());
+    let (mut worst, mut sum) = (0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x[0], y[0]);
+        let d = (x[1].parse::<f64>().unwrap() - y[1].parse::<f64>().unwrap()).abs();
+        worst = worst.max(d);
+        sum += d;
+    }
+    // a 4-channel network has few weights per output to average the rounding over:
+    // the bound is on the typical window, with a looser one on the worst
+    let mean = sum / a.len() as f64;
+    assert!(
+        mean < 0.05 && worst < 0.2,
+        "int8 differs from f32 by {mean} on average, up to {worst}"
+    );
+    // quantize on a copy of the model writes an equivalent calibration
+    let copy = f.dir.join("model-q");
+    let _ = std::fs::remove_dir_all(&copy);
+    std::fs::create_dir_all(&copy).unwrap();
+    for e in std::fs::read_dir(&f.model).unwrap() {
+        let e = e.unwrap();
+        if e.file_name() != "int8.json" {
+            std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+        }
+    }
+    let (code, msg) = fails(&[
+        "score",
+        &s(&wav),
+        "--model",
+        &s(&copy),
+        "--out",
+        &s(&f.dir.join("never.csv")),
+        "--precision",
+        "int8",
+    ]);
+    assert_eq!(code, 1);
+    assert!(msg.contains("int8.json"), "{msg}");
+    let out = ok(&[
+        "quantize",
+        "--model",
+        &s(&copy),
+        "--data",
+        &s(&f.data),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(j["windows"].as_u64().unwrap() >= 1);
+    let want = lsw_runtime::Model::load(&f.model).unwrap();
+    let got = lsw_runtime::Model::load(&copy).unwrap();
+    assert_eq!(
+        got.int8(),
+        want.int8(),
+        "the same recordings give the same ranges"
+    );
+    assert_eq!(score("int8", &copy), b);
+    let (code, _) = fails(&[
+        "quantize",
+        "--model",
+        &s(&copy),
+        "--data",
+        &s(&f.data),
+        "--windows",
+        "0",
+    ]);
+    assert_eq!(code, 1);
 }
 
 #[test]

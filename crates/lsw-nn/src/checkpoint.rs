@@ -1,6 +1,6 @@
 //! Checkpoints: one folder holding
 //!
-//! * `model.safetensors`: every tensor of [`crate::model::expected_tensors`], f32, little
+//! * `model.safetensors`: every tensor of [`crate::weights::expected_tensors`], f32, little
 //!   endian;
 //! * `config.json`: the [`CnnConfig`];
 //! * `training.json`: [`TrainingMeta`] (dataset, split, seed, per-epoch metrics, and the
@@ -12,16 +12,21 @@
 //! values before any weight is set. Anything else is an [`NnError::Checkpoint`].
 //! The format is specified in docs/checkpoint-format.md.
 
+#[cfg(feature = "train")]
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "train")]
 use candle_core::{Device, Tensor};
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{CnnConfig, TrainConfig};
 use crate::error::{NnError, Result};
-use crate::model::{expected_tensors, CnnModel};
+#[cfg(feature = "train")]
+use crate::model::CnnModel;
+use crate::weights::CnnWeights;
+#[cfg(feature = "train")]
+use crate::weights::{expected_tensors, read_safetensors};
 
 /// Version of the checkpoint folder layout.
 pub const FORMAT_VERSION: u32 = 1;
@@ -74,7 +79,7 @@ pub struct TrainingMeta {
     pub epochs_without_improvement: usize,
     /// True once early stopping (or `max_epochs`) ended the run.
     pub finished: bool,
-    /// FNV-1a 64 of `model.safetensors`, lowercase hex; written by [`save`].
+    /// FNV-1a 64 of `model.safetensors`, lowercase hex; written by [`save_weights`] (and `save`, `train` feature).
     pub weights_fnv1a64: String,
     /// FNV-1a 64 of `optimizer.safetensors`, empty when absent.
     pub optimizer_fnv1a64: String,
@@ -109,84 +114,45 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
     h
 }
 
+#[cfg(feature = "train")]
 fn to_bytes(tensors: &HashMap<String, Tensor>) -> Result<Vec<u8>> {
-    let mut raw: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::with_capacity(tensors.len());
+    let mut raw: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::with_capacity(tensors.len());
     for (name, t) in tensors {
         let vals = t
             .to_dtype(candle_core::DType::F32)?
             .flatten_all()?
             .to_vec1::<f32>()?;
-        let bytes = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
-        raw.push((name.clone(), t.dims().to_vec(), bytes));
+        raw.push((name.clone(), t.dims().to_vec(), vals));
     }
-    raw.sort_by(|a, b| a.0.cmp(&b.0));
-    let views = raw
-        .iter()
-        .map(|(n, s, b)| Ok((n.clone(), TensorView::new(Dtype::F32, s.clone(), b)?)))
-        .collect::<std::result::Result<Vec<_>, safetensors::SafeTensorError>>()
-        .map_err(|e| NnError::InvalidData {
-            reason: format!("safetensors: {e}"),
-        })?;
-    safetensors::tensor::serialize(views, None).map_err(|e| NnError::InvalidData {
-        reason: format!("safetensors: {e}"),
-    })
+    crate::weights::to_safetensors(
+        raw.iter()
+            .map(|(n, s, v)| (n.as_str(), s.as_slice(), v.as_slice())),
+    )
 }
 
 /// Parse a safetensors buffer, requiring exactly the names and shapes of `expected`,
 /// dtype f32 and finite values.
+#[cfg(feature = "train")]
 fn from_bytes(
     path: &Path,
     bytes: &[u8],
     expected: &[(String, Vec<usize>)],
     device: &Device,
 ) -> Result<HashMap<String, Tensor>> {
-    let st = SafeTensors::deserialize(bytes)
-        .map_err(|e| NnError::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
-    let mut names: Vec<&str> = st.names();
-    names.sort_unstable();
-    let want: HashMap<&str, &Vec<usize>> = expected.iter().map(|(n, s)| (n.as_str(), s)).collect();
-    for n in &names {
-        if !want.contains_key(n) {
-            return Err(NnError::checkpoint(
-                path,
-                format!("unexpected tensor {n:?} (does the config match?)"),
-            ));
-        }
-    }
-    let mut out = HashMap::with_capacity(expected.len());
-    for (name, shape) in expected {
-        let view = st
-            .tensor(name)
-            .map_err(|_| NnError::checkpoint(path, format!("missing tensor {name:?}")))?;
-        if view.dtype() != Dtype::F32 {
-            return Err(NnError::checkpoint(
-                path,
-                format!("{name}: dtype {:?}, expected F32", view.dtype()),
-            ));
-        }
-        if view.shape() != shape.as_slice() {
-            return Err(NnError::checkpoint(
-                path,
-                format!("{name}: shape {:?}, expected {shape:?}", view.shape()),
-            ));
-        }
-        let vals: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        if let Some(i) = vals.iter().position(|v| !v.is_finite()) {
-            return Err(NnError::checkpoint(
-                path,
-                format!("{name}: non-finite value at flat index {i}"),
-            ));
-        }
-        out.insert(
-            name.clone(),
-            Tensor::from_vec(vals, shape.as_slice(), device)?,
-        );
+    let tensors = read_safetensors(bytes, expected).map_err(|e| in_file(path, e))?;
+    let mut out = HashMap::with_capacity(tensors.len());
+    for (name, shape, vals) in tensors {
+        out.insert(name, Tensor::from_vec(vals, shape.as_slice(), device)?);
     }
     Ok(out)
+}
+
+/// An [`NnError::InvalidData`] about file `path` as an [`NnError::Checkpoint`].
+fn in_file(path: &Path, e: NnError) -> NnError {
+    match e {
+        NnError::InvalidData { reason } => NnError::checkpoint(path, reason),
+        other => other,
+    }
 }
 
 /// Writes `path` atomically: a temporary sibling, synced, then renamed over `path` (on
@@ -225,28 +191,55 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     })
 }
 
+/// Save `weights` into folder `dir` (created if needed), without optimiser state (an
+/// old `optimizer.safetensors` is removed). The checksums in `meta` are filled in.
+///
+/// # Errors
+/// I/O or JSON errors.
+pub fn save_weights(dir: &Path, weights: &CnnWeights, meta: &TrainingMeta) -> Result<()> {
+    write_folder(
+        dir,
+        weights.config(),
+        &weights.to_safetensors()?,
+        meta,
+        None,
+    )
+}
+
 /// Save `model` (and optionally the optimiser moments) into folder `dir` (created if
 /// needed). The checksums in `meta` are filled in.
 ///
 /// # Errors
 /// I/O, JSON or candle errors.
+#[cfg(feature = "train")]
 pub fn save(
     dir: &Path,
     model: &CnnModel,
     meta: &TrainingMeta,
     optimizer: Option<&HashMap<String, Tensor>>,
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| NnError::io(dir, e))?;
     let weights = to_bytes(&model.snapshot()?)?;
+    let opt = optimizer.map(to_bytes).transpose()?;
+    write_folder(dir, model.config(), &weights, meta, opt.as_deref())
+}
+
+/// Write a checkpoint folder from serialised weights (and optimiser state).
+fn write_folder(
+    dir: &Path,
+    config: &CnnConfig,
+    weights: &[u8],
+    meta: &TrainingMeta,
+    optimizer: Option<&[u8]>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| NnError::io(dir, e))?;
     let mut meta = meta.clone();
     meta.format_version = FORMAT_VERSION;
-    meta.weights_fnv1a64 = format!("{:016x}", fnv1a64(&weights));
+    meta.weights_fnv1a64 = format!("{:016x}", fnv1a64(weights));
     let opt_path = dir.join(OPTIMIZER_FILE);
     match optimizer {
-        Some(state) => {
-            let bytes = to_bytes(state)?;
-            meta.optimizer_fnv1a64 = format!("{:016x}", fnv1a64(&bytes));
-            write_file(&opt_path, &bytes)?;
+        Some(bytes) => {
+            meta.optimizer_fnv1a64 = format!("{:016x}", fnv1a64(bytes));
+            write_file(&opt_path, bytes)?;
         }
         None => {
             meta.optimizer_fnv1a64.clear();
@@ -255,12 +248,13 @@ pub fn save(
             }
         }
     }
-    write_file(&dir.join(WEIGHTS_FILE), &weights)?;
-    write_json(&dir.join(CONFIG_FILE), model.config())?;
+    write_file(&dir.join(WEIGHTS_FILE), weights)?;
+    write_json(&dir.join(CONFIG_FILE), config)?;
     write_json(&dir.join(META_FILE), &meta)
 }
 
 /// A loaded checkpoint.
+#[cfg(feature = "train")]
 #[derive(Debug)]
 pub struct Checkpoint {
     /// The model with the saved weights and running statistics.
@@ -283,13 +277,8 @@ fn read_checked(path: &Path, want_hash: &str) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// Load a checkpoint folder onto `device`.
-///
-/// # Errors
-/// [`NnError::Checkpoint`] for a missing file, checksum mismatch, malformed or truncated
-/// safetensors, missing/extra tensors, wrong shapes or dtypes, non-finite values, an
-/// invalid config or an unknown format version.
-pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint> {
+/// Read and check a checkpoint folder's config and metadata.
+fn read_header(dir: &Path) -> Result<(CnnConfig, TrainingMeta)> {
     let cfg_path = dir.join(CONFIG_FILE);
     let cfg: CnnConfig = read_json(&cfg_path)?;
     cfg.validate()
@@ -305,22 +294,41 @@ pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint> {
             ),
         ));
     }
+    Ok((cfg, meta))
+}
+
+/// Load the weights of a checkpoint folder (no candle, no optimiser state): what
+/// inference needs.
+///
+/// # Errors
+/// [`NnError::Checkpoint`] for a missing file, checksum mismatch, malformed or truncated
+/// safetensors, missing/extra tensors, wrong shapes or dtypes, non-finite values, an
+/// invalid config or an unknown format version.
+pub fn load_weights(dir: &Path) -> Result<(CnnWeights, TrainingMeta)> {
+    let (cfg, meta) = read_header(dir)?;
     let w_path: PathBuf = dir.join(WEIGHTS_FILE);
     let bytes = read_checked(&w_path, &meta.weights_fnv1a64)?;
-    let expected = expected_tensors(&cfg)?;
-    let tensors = from_bytes(&w_path, &bytes, &expected, device)?;
-    let model = CnnModel::new(&cfg, 0, device)?;
-    model
-        .restore(&tensors)
-        .map_err(|e| NnError::checkpoint(&w_path, e.to_string()))?;
+    let weights = CnnWeights::from_safetensors(&cfg, &bytes).map_err(|e| in_file(&w_path, e))?;
+    Ok((weights, meta))
+}
+
+/// Load a checkpoint folder onto `device`.
+///
+/// # Errors
+/// As [`load_weights`], and the same checks of `optimizer.safetensors` when the
+/// metadata names one.
+#[cfg(feature = "train")]
+pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint> {
+    let (weights, meta) = load_weights(dir)?;
+    let model = CnnModel::from_weights(&weights, device)?;
     let optimizer = if meta.optimizer_fnv1a64.is_empty() {
         None
     } else {
         let o_path = dir.join(OPTIMIZER_FILE);
         let bytes = read_checked(&o_path, &meta.optimizer_fnv1a64)?;
-        let exp: Vec<(String, Vec<usize>)> = expected
+        let exp: Vec<(String, Vec<usize>)> = expected_tensors(weights.config())?
             .iter()
-            .filter(|(n, _)| !n.ends_with("running_mean") && !n.ends_with("running_var"))
+            .filter(|(n, _)| is_trainable(n))
             .flat_map(|(n, s)| [(format!("m.{n}"), s.clone()), (format!("v.{n}"), s.clone())])
             .collect();
         Some(from_bytes(&o_path, &bytes, &exp, device)?)
@@ -336,6 +344,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Checkpoint> {
 ///
 /// # Errors
 /// As [`load`].
+#[cfg(feature = "train")]
 pub fn load_model(dir: &Path, device: &Device) -> Result<CnnModel> {
     Ok(load(dir, device)?.model)
 }

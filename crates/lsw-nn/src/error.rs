@@ -81,7 +81,8 @@ pub enum NnError {
         /// The underlying error.
         cause: serde_json::Error,
     },
-    /// An error from candle.
+    /// An error from candle (`train` feature).
+    #[cfg(feature = "train")]
     #[error("candle: {0}")]
     Candle(candle_core::Error),
     /// Training diverged (a NaN or infinite loss).
@@ -94,6 +95,7 @@ pub enum NnError {
     },
 }
 
+#[cfg(feature = "train")]
 impl From<candle_core::Error> for NnError {
     fn from(e: candle_core::Error) -> Self {
         NnError::Candle(e)

@@ -13,20 +13,15 @@
 
 use std::collections::HashMap;
 
+use crate::config::CnnConfig;
+use crate::error::{check_finite, check_len, NnError, Result};
+use crate::features::FeatureSeries;
+use crate::weights::{CnnWeights, N_CLASSES};
 use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var, D};
 use candle_nn::{
     BatchNorm, BatchNormConfig, Conv1d, Conv1dConfig, Linear, Module, ModuleT, VarBuilder, VarMap,
 };
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-use crate::config::CnnConfig;
-use crate::error::{check_finite, check_len, NnError, Result};
-use crate::features::FeatureSeries;
-
-/// Number of output logits (no obstacle, obstacle).
-pub const N_CLASSES: usize = 2;
 
 /// What [`Cnn::forward_probed`] keeps of a training forward pass so that
 /// [`Cnn::correct_conv_grads`] can recompute the convolution kernel gradients.
@@ -194,72 +189,6 @@ impl ModuleT for Cnn {
     }
 }
 
-/// Every tensor of a config: name and shape, sorted by name.
-///
-/// # Errors
-/// An invalid config.
-pub fn expected_tensors(cfg: &CnnConfig) -> Result<Vec<(String, Vec<usize>)>> {
-    cfg.validate()?;
-    let mut v = Vec::new();
-    let mut cin = cfg.in_channels();
-    for i in 1..=cfg.layers {
-        v.push((
-            format!("conv{i}.weight"),
-            vec![cfg.channels, cin, cfg.kernel],
-        ));
-        for p in ["weight", "bias", "running_mean", "running_var"] {
-            v.push((format!("bn{i}.{p}"), vec![cfg.channels]));
-        }
-        cin = cfg.channels;
-    }
-    v.push(("head.weight".into(), vec![N_CLASSES, cfg.head_inputs()?]));
-    v.push(("head.bias".into(), vec![N_CLASSES]));
-    v.sort();
-    Ok(v)
-}
-
-/// A tensor's name, shape and values.
-type NamedValues = (String, Vec<usize>, Vec<f32>);
-
-/// A standard normal sample by Box-Muller.
-fn normal(rng: &mut ChaCha8Rng) -> f32 {
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
-}
-
-/// Seeded initial values: He-normal conv weights (std `sqrt(2 / (in * kernel))`), batch
-/// norm weight 1, bias 0, running mean 0, running variance 1, head weights uniform in
-/// `+-1/sqrt(fan_in)` and bias 0.
-fn init_values(cfg: &CnnConfig, seed: u64) -> Result<Vec<NamedValues>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = Vec::new();
-    // Generate in layer order (not name order) so values do not depend on sorting.
-    let mut cin = cfg.in_channels();
-    for i in 1..=cfg.layers {
-        let shape = vec![cfg.channels, cin, cfg.kernel];
-        let std = (2.0 / (cin * cfg.kernel) as f32).sqrt();
-        let vals = (0..cfg.channels * cin * cfg.kernel)
-            .map(|_| normal(&mut rng) * std)
-            .collect();
-        out.push((format!("conv{i}.weight"), shape, vals));
-        let c = cfg.channels;
-        out.push((format!("bn{i}.weight"), vec![c], vec![1.0; c]));
-        out.push((format!("bn{i}.bias"), vec![c], vec![0.0; c]));
-        out.push((format!("bn{i}.running_mean"), vec![c], vec![0.0; c]));
-        out.push((format!("bn{i}.running_var"), vec![c], vec![1.0; c]));
-        cin = cfg.channels;
-    }
-    let h = cfg.head_inputs()?;
-    let bound = 1.0 / (h as f32).sqrt();
-    let vals = (0..N_CLASSES * h)
-        .map(|_| rng.random_range(-bound..bound))
-        .collect();
-    out.push(("head.weight".into(), vec![N_CLASSES, h], vals));
-    out.push(("head.bias".into(), vec![N_CLASSES], vec![0.0; N_CLASSES]));
-    Ok(out)
-}
-
 /// A network with its weights: config, [`VarMap`], device.
 #[derive(Clone)]
 pub struct CnnModel {
@@ -285,15 +214,23 @@ impl CnnModel {
     /// # Errors
     /// An invalid config or a candle error.
     pub fn new(cfg: &CnnConfig, seed: u64, device: &Device) -> Result<Self> {
-        cfg.validate()?;
+        Self::from_weights(&CnnWeights::init(cfg, seed)?, device)
+    }
+
+    /// A network holding `weights` (their config and values) on `device`.
+    ///
+    /// # Errors
+    /// A candle error.
+    pub fn from_weights(weights: &CnnWeights, device: &Device) -> Result<Self> {
+        let cfg = weights.config();
         let varmap = VarMap::new();
         {
             let mut data = varmap.data().lock().map_err(|_| NnError::InvalidData {
                 reason: "poisoned VarMap lock".into(),
             })?;
-            for (name, shape, vals) in init_values(cfg, seed)? {
-                let t = Tensor::from_vec(vals, shape, device)?;
-                data.insert(name, Var::from_tensor(&t)?);
+            for (name, shape, vals) in weights.iter() {
+                let t = Tensor::from_slice(vals, shape, device)?;
+                data.insert(name.to_string(), Var::from_tensor(&t)?);
             }
         }
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
@@ -304,6 +241,22 @@ impl CnnModel {
             cnn,
             device: device.clone(),
         })
+    }
+
+    /// A copy of every parameter as plain f32 arrays (for the
+    /// [`engine`](crate::engine) and for saving).
+    ///
+    /// # Errors
+    /// A poisoned lock or a candle error.
+    pub fn weights(&self) -> Result<CnnWeights> {
+        let mut out = Vec::new();
+        for (name, var) in self.vars()? {
+            let t = var.as_tensor().to_device(&Device::Cpu)?;
+            let shape = t.dims().to_vec();
+            let values = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+            out.push((name, shape, values));
+        }
+        CnnWeights::new(&self.cfg, out)
     }
 
     /// The configuration.
@@ -471,6 +424,7 @@ impl CnnModel {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use crate::weights::expected_tensors;
 
     fn tiny() -> CnnConfig {
         CnnConfig {

@@ -10,33 +10,43 @@
 //!
 //! The raw channels live in a preallocated ring buffer of `C` samples per channel (f64);
 //! finished windows are staged in a preallocated batch buffer and scored together at the
-//! end of each `process` call (or when the batch buffer is full). Nothing in this module
-//! allocates per block; candle's forward pass allocates its own tensors.
+//! end of each `process` call (or when the batch buffer is full) by the candle-free
+//! [`Engine`]. Nothing in this module allocates per block.
 
-use crate::config::RawSignal;
+use crate::config::{CnnConfig, RawSignal};
 use crate::error::{NnError, Result};
 use lsw_dsp::analytic::PhaseUnwrapper;
 use lsw_dsp::Complex32;
 
+use crate::engine::{
+    Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Precision, Workspace,
+};
 use crate::features::{check_finite_z, magnitude, normalise, unwrapper};
-use crate::model::CnnModel;
+use crate::weights::CnnWeights;
 
 /// Windows staged before a forward pass.
 pub const DEFAULT_MAX_BATCH: usize = 32;
 /// Samples unwrapped at a time (scratch size).
 const PSI_CHUNK: usize = 1024;
 
-/// Streaming scorer owning a (cheaply cloned) model.
+/// The forward pass of a [`StreamScorer`] with its preallocated buffers.
+#[derive(Debug)]
+enum Forward {
+    F32(Engine, Workspace),
+    Int8(Int8Engine, Int8Workspace),
+}
+
+/// Streaming scorer: the network's config and its inference engine.
 ///
-/// Its forward pass runs on the candle-free [`Engine`](crate::engine::Engine) (batch
-/// norm folded, one thread, a preallocated [`Workspace`](crate::engine::Workspace)):
-/// the same probabilities as the model's candle forward to about 1e-6, without
-/// allocating per window.
+/// Its forward pass runs on the candle-free [`Engine`] (batch norm folded, one thread, a
+/// preallocated [`Workspace`]): the same probabilities as the model's candle forward to
+/// about 1e-6, without allocating per window; or, made with [`StreamScorer::int8`], on
+/// the [`Int8Engine`] with a calibration.
 #[derive(Debug)]
 pub struct StreamScorer {
-    model: CnnModel,
-    engine: crate::engine::Engine,
-    workspace: crate::engine::Workspace,
+    config: CnnConfig,
+    forward: Forward,
+    window_len: usize,
     unwrapper: PhaseUnwrapper,
     /// Scratch for the unwrapped phase of one chunk.
     psi: Vec<f64>,
@@ -52,36 +62,64 @@ pub struct StreamScorer {
 }
 
 impl StreamScorer {
-    /// A scorer for `model` that stages up to [`DEFAULT_MAX_BATCH`] windows per forward.
+    /// A scorer for the network `weights` that stages up to [`DEFAULT_MAX_BATCH`]
+    /// windows per forward.
     ///
     /// # Errors
     /// An invalid model config.
-    pub fn new(model: &CnnModel) -> Result<Self> {
-        Self::with_max_batch(model, DEFAULT_MAX_BATCH)
+    pub fn new(weights: &CnnWeights) -> Result<Self> {
+        Self::with_max_batch(weights, DEFAULT_MAX_BATCH)
     }
 
     /// As [`StreamScorer::new`] with a given batch limit (>= 1).
     ///
     /// # Errors
     /// `max_batch == 0` or an invalid model config.
-    pub fn with_max_batch(model: &CnnModel, max_batch: usize) -> Result<Self> {
-        let cfg = model.config();
+    pub fn with_max_batch(weights: &CnnWeights, max_batch: usize) -> Result<Self> {
+        let cfg = weights.config();
         cfg.validate()?;
         if max_batch == 0 {
             return Err(NnError::invalid("max_batch", 0.0, "must be >= 1"));
         }
-        let engine = crate::engine::Engine::from_model(model)?;
-        let workspace = crate::engine::Workspace::new(&engine, max_batch);
+        let engine = Engine::new(weights, EngineConfig::default())?;
+        let workspace = Workspace::new(&engine, max_batch);
+        Self::with_forward(cfg, Forward::F32(engine, workspace), max_batch)
+    }
+
+    /// A scorer on the int8 path: `weights` quantised with `calibration` (see
+    /// [`crate::engine::int8`]), the fastest kernel of this machine, one thread.
+    ///
+    /// # Errors
+    /// `max_batch == 0`, an invalid model config, a calibration for another network or
+    /// of another version.
+    pub fn int8(
+        weights: &CnnWeights,
+        calibration: &Int8Calibration,
+        max_batch: usize,
+    ) -> Result<Self> {
+        let cfg = weights.config();
+        cfg.validate()?;
+        if max_batch == 0 {
+            return Err(NnError::invalid("max_batch", 0.0, "must be >= 1"));
+        }
+        let engine = Engine::new(weights, EngineConfig::default())?;
+        let q = Int8Engine::new(&engine, calibration, EngineConfig::default())?;
+        let workspace = Int8Workspace::new(&q, max_batch);
+        Self::with_forward(cfg, Forward::Int8(q, workspace), max_batch)
+    }
+
+    fn with_forward(cfg: &CnnConfig, forward: Forward, max_batch: usize) -> Result<Self> {
+        let window_len = cfg.in_channels() * cfg.window;
         Ok(Self {
-            model: model.clone(),
-            engine,
-            workspace,
+            config: cfg.clone(),
+            forward,
+            window_len,
             unwrapper: unwrapper(cfg)?,
             psi: vec![0.0; PSI_CHUNK],
             rings: vec![vec![0.0; cfg.context]; cfg.in_channels()],
             pos: 0,
             seen: 0,
-            batch: vec![0.0; max_batch * model.window_len()],
+            batch: vec![0.0; max_batch * window_len],
             staged: 0,
             max_batch,
             scratch: vec![0.0; max_batch],
@@ -91,7 +129,7 @@ impl StreamScorer {
     /// Upper bound on the windows one call with `block_len` samples can finish: size
     /// the `probs` buffer with it.
     pub fn max_outputs(&self, block_len: usize) -> usize {
-        block_len / self.model.config().window + 1
+        block_len / self.config.window + 1
     }
 
     /// Samples pushed since construction or [`StreamScorer::reset`].
@@ -99,9 +137,26 @@ impl StreamScorer {
         self.seen
     }
 
-    /// The model.
-    pub fn model(&self) -> &CnnModel {
-        &self.model
+    /// The network's config.
+    pub fn config(&self) -> &CnnConfig {
+        &self.config
+    }
+
+    /// The precision of the forward pass.
+    pub fn precision(&self) -> Precision {
+        match self.forward {
+            Forward::F32(..) => Precision::F32,
+            Forward::Int8(..) => Precision::Int8,
+        }
+    }
+
+    /// The GEMM kernel of the forward pass: `"faer"` for f32, else the int8
+    /// [`Kernel`](crate::engine::Kernel)'s name.
+    pub fn kernel(&self) -> &'static str {
+        match &self.forward {
+            Forward::F32(..) => "faer",
+            Forward::Int8(q, _) => q.kernel().name(),
+        }
     }
 
     /// Push a block of analytic-signal samples (any block size; carrier included, as
@@ -110,13 +165,10 @@ impl StreamScorer {
     ///
     /// # Errors
     /// Non-finite samples (nothing is consumed then), `probs` shorter than the number of
-    /// finished windows (see [`StreamScorer::max_outputs`]), candle errors.
+    /// finished windows (see [`StreamScorer::max_outputs`]).
     pub fn process(&mut self, z: &[Complex32], probs: &mut [f32]) -> Result<usize> {
         check_finite_z("z", z)?;
-        let (window, context) = (
-            self.model.config().window as u64,
-            self.model.config().context as u64,
-        );
+        let (window, context) = (self.config.window as u64, self.config.context as u64);
         // Windows this block finishes: ends e (count of samples) with e >= C, (e - C) % W == 0.
         let finished = |seen: u64| {
             if seen < context {
@@ -144,7 +196,7 @@ impl StreamScorer {
             for (k, &c) in chunk.iter().enumerate() {
                 let a = magnitude(c);
                 let p = self.psi[k];
-                let cfg = self.model.config();
+                let cfg = &self.config;
                 for (ring, f) in self.rings.iter_mut().zip(&cfg.features) {
                     ring[self.pos] = match f.raw() {
                         RawSignal::Envelope => a,
@@ -169,8 +221,8 @@ impl StreamScorer {
 
     /// Normalise the window that just ended into the next batch slot.
     fn stage(&mut self) {
-        let cfg = self.model.config();
-        let wl = self.model.window_len();
+        let cfg = &self.config;
+        let wl = self.window_len;
         let slot = &mut self.batch[self.staged * wl..(self.staged + 1) * wl];
         for ((ring, f), out) in self
             .rings
@@ -191,13 +243,12 @@ impl StreamScorer {
             return Ok(0);
         }
         self.staged = 0;
-        let wl = self.model.window_len();
-        self.engine.forward(
-            &self.batch[..n * wl],
-            n,
-            &mut self.workspace,
-            &mut self.scratch[..n],
-        )?;
+        let wl = self.window_len;
+        let (x, out) = (&self.batch[..n * wl], &mut self.scratch[..n]);
+        match &mut self.forward {
+            Forward::F32(e, ws) => e.forward(x, n, ws, out)?,
+            Forward::Int8(e, ws) => e.forward(x, n, ws, out)?,
+        }
         probs[..n].copy_from_slice(&self.scratch[..n]);
         Ok(n)
     }

@@ -183,3 +183,38 @@ fn forward_matches_the_numpy_reference_of_the_documented_computation() {
         assert!((f64::from(*p) - want.as_f64().unwrap()).abs() <= 1e-6);
     }
 }
+
+/// The candle-free side reads and writes the same folder as candle's: `load_weights`
+/// gives the model's own values, and `save_weights` writes the very bytes `save` wrote.
+#[test]
+fn candle_free_load_and_save_match_candles() {
+    let (dir, m) = saved("lean");
+    let (w, meta) = checkpoint::load_weights(&dir).unwrap();
+    assert_eq!(meta.dataset, "unit");
+    assert_eq!(w, m.weights().unwrap());
+    let again = tmp("lean-again");
+    checkpoint::save_weights(&again, &w, &meta).unwrap();
+    for f in [WEIGHTS_FILE, checkpoint::CONFIG_FILE, checkpoint::META_FILE] {
+        assert_eq!(
+            std::fs::read(dir.join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let back = checkpoint::load(&again, &Device::Cpu).unwrap().model;
+    let x = input(&m);
+    assert_eq!(
+        back.score_windows(&x).unwrap(),
+        m.score_windows(&x).unwrap()
+    );
+    // a damaged weights file is refused by the candle-free loader too
+    let p = again.join(WEIGHTS_FILE);
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() - 8]).unwrap();
+    assert!(matches!(
+        checkpoint::load_weights(&again),
+        Err(NnError::Checkpoint { .. })
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::remove_dir_all(&again).unwrap();
+}

@@ -333,7 +333,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
     let ends = series.window_ends(&cfg, cfg.window);
     let want = m.score_series(&series, &ends, 7).unwrap();
     for max_batch in [1, 3, 32] {
-        let mut s = StreamScorer::with_max_batch(&m, max_batch).unwrap();
+        let mut s = StreamScorer::with_max_batch(&m.weights().unwrap(), max_batch).unwrap();
         let mut got = Vec::new();
         let mut i = 0;
         while i < n {
@@ -357,7 +357,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
             .zip(&want)
             .all(|(g, w)| (g - w).abs() < 1e-5));
     }
-    let mut s = StreamScorer::new(&m).unwrap();
+    let mut s = StreamScorer::new(&m.weights().unwrap()).unwrap();
     let mut small = [0.0f32; 0];
     assert!(s.process(&z[..200], &mut small).is_err());
     let nan = [lsw_dsp::Complex32::new(f32::NAN, 0.0)];

@@ -66,9 +66,10 @@ pub use heartbeat::{
     MonitorConfig, MonitorCounters, MonitorStatus, UdpHeartbeat,
 };
 pub use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
+pub use lsw_nn::engine::Precision;
 pub use model::{
-    DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, DETECTOR_FORMAT_VERSION, REPORT_FILE,
-    WATCHDOG_FILE,
+    DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, DETECTOR_FORMAT_VERSION, INT8_FILE,
+    MAX_CALIBRATION_WINDOWS, REPORT_FILE, WATCHDOG_FILE,
 };
 pub use pipeline::{
     Pipeline, PipelineConfig, PipelineStats, Step, DEFAULT_BLOCK_LEN, MAX_BATCH, MAX_BLOCK_LEN,

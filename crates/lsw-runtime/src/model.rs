@@ -10,14 +10,19 @@
 //!                       threshold came from
 //!   watchdog.json       optional: WatchdogConfig calibrated from healthy training
 //!                       recordings (without it the pipeline uses the wide defaults)
+//!   int8.json           optional: the int8 path's activation ranges
+//!                       (lsw_nn::engine::Int8Calibration), measured on training
+//!                       windows; `Precision::Int8` needs it
 //!   report.json         optional: the training report of whoever made the model
 //! ```
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
-use lsw_nn::{CnnModel, Device, TrainingMeta};
+use lsw_nn::engine::{Engine, EngineConfig, Int8Calibration, Int8Engine};
+use lsw_nn::{CnnConfig, CnnWeights, FeatureSeries, TrainingMeta};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, RuntimeError};
@@ -29,6 +34,11 @@ pub const DETECTOR_FILE: &str = "detector.json";
 pub const REPORT_FILE: &str = "report.json";
 /// The optional calibrated watchdog of a model folder.
 pub const WATCHDOG_FILE: &str = "watchdog.json";
+/// Most windows [`Model::calibrate_int8`] holds (about 0.5 GB with the paper's four
+/// feature channels).
+pub const MAX_CALIBRATION_WINDOWS: usize = 65_536;
+/// The optional int8 calibration of a model folder.
+pub const INT8_FILE: &str = "int8.json";
 /// Version of `detector.json`.
 pub const DETECTOR_FORMAT_VERSION: u32 = 1;
 
@@ -68,12 +78,16 @@ impl Default for DetectorInfo {
 }
 
 /// A CNN with its front end and detector: everything [`crate::Pipeline`] needs.
+///
+/// It holds the network as plain [`CnnWeights`] (shared, so a clone is cheap): loading,
+/// saving and scoring need no candle.
 #[derive(Debug, Clone)]
 pub struct Model {
-    cnn: CnnModel,
+    weights: Arc<CnnWeights>,
     front_end: FrontEndConfig,
     detector: DetectorInfo,
     watchdog: Option<WatchdogConfig>,
+    int8: Option<Int8Calibration>,
 }
 
 fn io(path: &Path, cause: std::io::Error) -> RuntimeError {
@@ -84,13 +98,14 @@ fn io(path: &Path, cause: std::io::Error) -> RuntimeError {
 }
 
 impl Model {
-    /// Joins a CNN and a detector.
+    /// Joins a CNN (its weights; with lsw-nn's `train` feature, `CnnModel::weights`
+    /// gives them) and a detector.
     ///
     /// # Errors
     /// [`RuntimeError::Model`] when the CNN's config records no front end, the detector
     /// config is invalid, or its window is not the CNN's window.
-    pub fn new(cnn: CnnModel, detector: DetectorInfo) -> Result<Self> {
-        let front_end = cnn.config().front_end.clone().ok_or_else(|| {
+    pub fn new(weights: CnnWeights, detector: DetectorInfo) -> Result<Self> {
+        let front_end = weights.config().front_end.clone().ok_or_else(|| {
             RuntimeError::model(
                 "",
                 "the CNN config records no front end (config.json has no `front_end`): \
@@ -98,7 +113,7 @@ impl Model {
             )
         })?;
         detector.detector.validate()?;
-        let cfg = cnn.config();
+        let cfg = weights.config();
         let window_s = cfg.window as f64 / cfg.sample_rate_hz;
         if (window_s - detector.detector.window_s).abs() > 1e-9 {
             return Err(RuntimeError::model(
@@ -110,10 +125,11 @@ impl Model {
             ));
         }
         Ok(Self {
-            cnn,
+            weights: Arc::new(weights),
             front_end,
             detector,
             watchdog: None,
+            int8: None,
         })
     }
 
@@ -163,13 +179,24 @@ impl Model {
         } else {
             None
         };
-        let cnn = lsw_nn::checkpoint::load_model(dir, &Device::Cpu)
+        let (weights, _) = lsw_nn::checkpoint::load_weights(dir)
             .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
-        let model = Model::new(cnn, detector).map_err(|e| match e {
+        let model = Model::new(weights, detector).map_err(|e| match e {
             RuntimeError::Model { reason, .. } => RuntimeError::model(dir, reason),
             other => other,
         })?;
-        Ok(Self { watchdog, ..model })
+        let int8_path = dir.join(INT8_FILE);
+        let model = Self { watchdog, ..model };
+        if int8_path.is_file() {
+            let text = std::fs::read_to_string(&int8_path)
+                .map_err(|e| RuntimeError::model(dir, format!("cannot read {INT8_FILE}: {e}")))?;
+            let calib = Int8Calibration::from_json(&text)
+                .map_err(|e| RuntimeError::model(&int8_path, e.to_string()))?;
+            return model
+                .with_int8(calib)
+                .map_err(|e| RuntimeError::model(&int8_path, e.to_string()));
+        }
+        Ok(model)
     }
 
     /// Writes the model folder `dir` atomically: everything goes to a temporary sibling
@@ -203,7 +230,7 @@ impl Model {
             if tmp.exists() {
                 std::fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
             }
-            lsw_nn::checkpoint::save(&tmp, &self.cnn, meta, None)?;
+            lsw_nn::checkpoint::save_weights(&tmp, &self.weights, meta)?;
             let det = serde_json::to_string_pretty(&self.detector)
                 .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
             std::fs::write(tmp.join(DETECTOR_FILE), det).map_err(|e| io(&tmp, e))?;
@@ -211,6 +238,9 @@ impl Model {
                 let w = serde_json::to_string_pretty(w)
                     .map_err(|e| RuntimeError::model(dir, e.to_string()))?;
                 std::fs::write(tmp.join(WATCHDOG_FILE), w).map_err(|e| io(&tmp, e))?;
+            }
+            if let Some(q) = &self.int8 {
+                std::fs::write(tmp.join(INT8_FILE), q.to_json()?).map_err(|e| io(&tmp, e))?;
             }
             if let Some(r) = report {
                 let r = serde_json::to_string_pretty(r)
@@ -225,9 +255,14 @@ impl Model {
         res
     }
 
-    /// The CNN.
-    pub fn cnn(&self) -> &CnnModel {
-        &self.cnn
+    /// The CNN's weights.
+    pub fn weights(&self) -> &CnnWeights {
+        &self.weights
+    }
+
+    /// The CNN's config (features, window, context, layers, front end).
+    pub fn config(&self) -> &CnnConfig {
+        self.weights.config()
     }
 
     /// The front end the CNN was trained with.
@@ -253,6 +288,85 @@ impl Model {
         watchdog.validate()?;
         self.watchdog = Some(watchdog);
         Ok(self)
+    }
+
+    /// The int8 calibration, if the model has one (`int8.json`).
+    pub fn int8(&self) -> Option<&Int8Calibration> {
+        self.int8.as_ref()
+    }
+
+    /// The same model with an int8 calibration (saved as `int8.json`).
+    ///
+    /// # Errors
+    /// A calibration of another network or version.
+    pub fn with_int8(mut self, calibration: Int8Calibration) -> Result<Self> {
+        let engine = Engine::new(&self.weights, EngineConfig::default())?;
+        Int8Engine::new(&engine, &calibration, EngineConfig::default())?;
+        self.int8 = Some(calibration);
+        Ok(self)
+    }
+
+    /// Measures the int8 calibration of this model's network on recordings (raw
+    /// samples at the model's rate, e.g. the training day's): the front end and the
+    /// features of each, then every `stride`-th window (hop = one window; `stride >= 1`)
+    /// after the first 0.3 s, up to `max_windows` in all, through
+    /// [`Int8Calibration::from_windows`].
+    ///
+    /// # Errors
+    /// [`RuntimeError::InvalidParameter`] for `stride` of 0, `max_windows` outside
+    /// `1..=`[`MAX_CALIBRATION_WINDOWS`], or no window
+    /// at all (recordings shorter than the context), the front end's and lsw-nn's errors.
+    pub fn calibrate_int8<'a>(
+        &self,
+        recordings: impl IntoIterator<Item = &'a [f32]>,
+        stride: usize,
+        max_windows: usize,
+    ) -> Result<Int8Calibration> {
+        if stride == 0 {
+            return Err(RuntimeError::invalid("stride", 0.0, "must be >= 1"));
+        }
+        if !(1..=MAX_CALIBRATION_WINDOWS).contains(&max_windows) {
+            return Err(RuntimeError::invalid(
+                "max_windows",
+                max_windows as f64,
+                format!("must lie in 1..={MAX_CALIBRATION_WINDOWS}"),
+            ));
+        }
+        let cfg = self.config();
+        let wl = cfg.in_channels() * cfg.window;
+        let mut windows: Vec<f32> = Vec::new();
+        let mut n = 0usize;
+        for x in recordings {
+            if n >= max_windows {
+                break;
+            }
+            let z = lsw_dsp::frontend::FrontEnd::analytic(&self.front_end, x)?;
+            if z.len() < cfg.context {
+                continue;
+            }
+            let series = FeatureSeries::from_analytic(cfg, &z)?;
+            for &end in series.window_ends(cfg, cfg.window).iter().step_by(stride) {
+                if n >= max_windows {
+                    break;
+                }
+                let start = windows.len();
+                windows.resize(start + wl, 0.0);
+                series.write_window(cfg, end, &mut windows[start..])?;
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return Err(RuntimeError::invalid(
+                "recordings",
+                0.0,
+                format!(
+                    "no window to calibrate on: every recording is shorter than the {} s context",
+                    cfg.context as f64 / cfg.sample_rate_hz
+                ),
+            ));
+        }
+        let engine = Engine::new(&self.weights, EngineConfig::default())?;
+        Ok(Int8Calibration::from_windows(&engine, &windows, n)?)
     }
 
     /// The same model with another detector threshold.

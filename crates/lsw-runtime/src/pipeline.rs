@@ -57,6 +57,7 @@ use lsw_detect::{DetectorConfig, MeanDetector};
 use lsw_dsp::frontend::FrontEnd;
 use lsw_dsp::Complex32;
 use lsw_hw::{BlockInfo, Error as _, ErrorKind, Recorder, StopSink};
+use lsw_nn::engine::Precision;
 use lsw_nn::StreamScorer;
 use serde::{Deserialize, Serialize};
 
@@ -89,6 +90,10 @@ pub struct PipelineConfig {
     /// The watchdog; `None` (the default) takes the model's calibrated one
     /// (`watchdog.json`), or [`WatchdogConfig::default`] for a model without one.
     pub watchdog: Option<WatchdogConfig>,
+    /// The CNN's forward pass: [`Precision::F32`] (the default) or [`Precision::Int8`],
+    /// which needs the model's int8 calibration (`int8.json`, see
+    /// [`Model::calibrate_int8`]).
+    pub precision: Precision,
 }
 
 impl Default for PipelineConfig {
@@ -98,6 +103,7 @@ impl Default for PipelineConfig {
             max_batch: lsw_nn::stream::DEFAULT_MAX_BATCH,
             detector: None,
             watchdog: None,
+            precision: Precision::F32,
         }
     }
 }
@@ -251,7 +257,19 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let sample_rate = recorder.sample_rate();
         model.check_signal(f64::from(sample_rate), None)?;
         let front = FrontEnd::new(model.front_end())?;
-        let scorer = StreamScorer::with_max_batch(model.cnn(), config.max_batch)?;
+        let scorer = match config.precision {
+            Precision::F32 => StreamScorer::with_max_batch(model.weights(), config.max_batch)?,
+            Precision::Int8 => {
+                let calib = model.int8().ok_or_else(|| {
+                    RuntimeError::model(
+                        "",
+                        "precision int8 needs the model's int8 calibration (int8.json): \
+                         make it with `aurasense quantize`",
+                    )
+                })?;
+                StreamScorer::int8(model.weights(), calib, config.max_batch)?
+            }
+        };
         let det_cfg = config
             .detector
             .clone()
@@ -266,7 +284,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let watchdog = Watchdog::new(&wd_cfg, sample_rate, origin)?;
         let chunks = config.block_len / usize::try_from(watchdog.check_len()).unwrap_or(1).max(1);
         let pending = 2 * (chunks + 2);
-        let cnn = model.cnn().config();
+        let cnn = model.config();
         let probs = vec![0.0; scorer.max_outputs(config.block_len)];
         Ok(Self {
             recorder,
@@ -308,6 +326,17 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     /// The current state.
     pub fn state(&self) -> State {
         self.state
+    }
+
+    /// The precision of the CNN's forward pass.
+    pub fn precision(&self) -> Precision {
+        self.scorer.precision()
+    }
+
+    /// The CNN's GEMM kernel: `"faer"` (f32) or the int8 kernel chosen by CPUID
+    /// (`"amx"`, `"avx512-vnni"`, `"avx2"`, `"portable"`).
+    pub fn kernel(&self) -> &'static str {
+        self.scorer.kernel()
     }
 
     /// What has been processed so far.

@@ -74,7 +74,7 @@ fn copy_with(tag: &str, file: &str, bytes: &[u8]) -> PathBuf {
 fn load_is_valid_or_error(dir: &Path) -> bool {
     match Model::load(dir) {
         Ok(m) => {
-            m.cnn().config().validate().unwrap();
+            m.config().validate().unwrap();
             m.detector().detector.validate().unwrap();
             if let Some(w) = m.watchdog() {
                 w.validate().unwrap();
@@ -233,7 +233,7 @@ proptest! {
 #[test]
 fn sizes_that_would_drive_huge_allocations_are_refused() {
     // each of these once made `Model::load` or `Pipeline::new` allocate gigabytes
-    let base = model().cnn().config().clone();
+    let base = model().config().clone();
     for bad in [
         CnnConfig {
             context: 1 << 32,

@@ -11,7 +11,7 @@ use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Fault as HwFault, MemoryRecorder, 
 use lsw_nn::{CnnModel, Device, FeatureSeries, TrainingMeta};
 use lsw_runtime::{
     offline, CallbackSink, DetectorInfo, EventKind, Fault, ManualClock, Model, NullSink, Output,
-    Pipeline, PipelineConfig, Reason, RuntimeError, State, StopCommand,
+    Pipeline, PipelineConfig, Precision, Reason, RuntimeError, State, StopCommand,
 };
 use proptest::prelude::*;
 
@@ -51,10 +51,11 @@ fn scores_equal_the_batch_path_on_the_documented_time_base() {
     let run = offline::run_samples(x.clone(), FS, &model, &config(500)).unwrap();
     // Independent path: the whole-recording front end, the feature series, batch scoring.
     let z = lsw_dsp::frontend::FrontEnd::analytic(model.front_end(), &x).unwrap();
-    let cfg = model.cnn().config();
+    let cfg = model.config();
     let series = FeatureSeries::from_analytic(cfg, &z).unwrap();
     let ends = series.window_ends(cfg, cfg.window);
-    let want = model.cnn().score_series(&series, &ends, 16).unwrap();
+    let cnn = CnnModel::from_weights(model.weights(), &Device::Cpu).unwrap();
+    let want = cnn.score_series(&series, &ends, 16).unwrap();
     assert_eq!(run.windows.len(), want.len());
     let warmup = (0.005 * f64::from(FS)).round() as u64;
     for (j, (w, p)) in run.windows.iter().zip(&want).enumerate() {
@@ -390,11 +391,11 @@ fn model_folders_round_trip_and_bad_folders_are_refused() {
         Err(RuntimeError::Model { .. })
     ));
     // a checkpoint without a front end cannot be streamed
-    let mut cfg = model.cnn().config().clone();
+    let mut cfg = model.config().clone();
     cfg.front_end = None;
     let cnn = CnnModel::new(&cfg, 1, &Device::Cpu).unwrap();
     assert!(matches!(
-        Model::new(cnn, DetectorInfo::default()),
+        Model::new(cnn.weights().unwrap(), DetectorInfo::default()),
         Err(RuntimeError::Model { .. })
     ));
     // a detector window that is not the CNN's window
@@ -405,7 +406,7 @@ fn model_folders_round_trip_and_bad_folders_are_refused() {
         },
         ..DetectorInfo::default()
     };
-    assert!(Model::new(model.cnn().clone(), det).is_err());
+    assert!(Model::new(model.weights().clone(), det).is_err());
     std::fs::remove_dir_all(&base).unwrap();
 }
 
@@ -442,4 +443,69 @@ fn shared_models_are_cheap_to_clone() {
     let m2 = (*model).clone();
     let b = offline::run_samples(signal(FS as usize, 7), FS, &m2, &config(960)).unwrap();
     assert_eq!(a.windows, b.windows);
+}
+
+/// The int8 path: calibrated on one recording, the pipeline scores another with the same
+/// windows and probabilities close to f32's; the calibration survives save and load;
+/// without one, or with one of another network, int8 is refused.
+#[test]
+fn int8_pipeline_tracks_f32_and_its_calibration_round_trips() {
+    let model = tiny_model(0.5, 3);
+    let calib_rec = signal(FS as usize * 2, 7);
+    let q = model
+        .calibrate_int8([calib_rec.as_slice()], 1, 4096)
+        .unwrap();
+    assert!(q.windows() >= 1);
+    let x = signal(FS as usize * 2, 1);
+    let int8_cfg = PipelineConfig {
+        precision: Precision::Int8,
+        ..config(500)
+    };
+    // no calibration yet: refused with the reason
+    let e = offline::run_samples(x.clone(), FS, &model, &int8_cfg).unwrap_err();
+    assert!(e.to_string().contains("int8.json"), "{e}");
+    let model = model.with_int8(q.clone()).unwrap();
+    let f = offline::run_samples(x.clone(), FS, &model, &config(500)).unwrap();
+    let i = offline::run_samples(x.clone(), FS, &model, &int8_cfg).unwrap();
+    assert_eq!(f.windows.len(), i.windows.len());
+    assert!(!f.windows.is_empty());
+    for (a, b) in f.windows.iter().zip(&i.windows) {
+        assert_eq!(a.end, b.end);
+        assert!(
+            (a.score - b.score).abs() < 0.05,
+            "f32 {} int8 {}",
+            a.score,
+            b.score
+        );
+    }
+    // saved and loaded with the model folder
+    let dir = std::env::temp_dir().join(format!("lsw-rt-int8-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    model.save(&dir, &TrainingMeta::default(), None).unwrap();
+    assert!(dir.join(lsw_runtime::INT8_FILE).is_file());
+    let back = Model::load(&dir).unwrap();
+    assert_eq!(back.int8(), Some(&q));
+    let again = offline::run_samples(x.clone(), FS, &back, &int8_cfg).unwrap();
+    assert_eq!(again.windows, i.windows);
+    // a damaged int8.json makes the folder unreadable, with the file named
+    std::fs::write(dir.join(lsw_runtime::INT8_FILE), "{\"version\": 1}").unwrap();
+    let e = Model::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("int8.json"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    // a calibration of another network is refused
+    let other = CnnModel::new(
+        &lsw_nn::CnnConfig {
+            layers: 3,
+            ..model.config().clone()
+        },
+        1,
+        &Device::Cpu,
+    )
+    .unwrap();
+    let other = Model::new(other.weights().unwrap(), model.detector().clone()).unwrap();
+    assert!(other.with_int8(q).is_err());
+    // nothing to calibrate on
+    assert!(model.calibrate_int8([&x[..100]], 1, 16).is_err());
+    assert!(model.calibrate_int8([x.as_slice()], 0, 16).is_err());
+    assert!(model.calibrate_int8([x.as_slice()], 1, 0).is_err());
 }

@@ -1,14 +1,22 @@
 //! `aurasense bench`: the CNN forward pass on this machine. Prints (with `--json`)
-//! `{"ms_per_window":..,"gflops":..,"threads":..,"batch":..}`: the wall time per
-//! 0.01 s window, averaged over `--seconds` of repeated batches after a warm-up, and the
-//! arithmetic rate it implies (2 FLOP per multiply-add of every convolution and of the
-//! head).
+//! `{"ms_per_window":..,"gflops":..,"threads":..,"batch":..,"precision":..,"kernel":..,
+//! "backend":..}`: the wall time per 0.01 s window, averaged over `--seconds` of
+//! repeated batches after a warm-up, and the arithmetic rate it implies (2 FLOP per
+//! multiply-add of every convolution and of the head; for int8, operations).
+//!
+//! It times what the pipeline runs: the candle-free engine (`--precision f32`, faer's
+//! GEMM) or its int8 path (`--precision int8`, the kernel chosen by CPUID, or
+//! `--kernel`); `--backend candle` times candle's eval forward instead, the oracle the
+//! engine is tested against.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Result};
-use lsw_nn::{CnnConfig, CnnModel, Device, Preset};
+use lsw_nn::engine::{
+    Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Kernel, Precision, Workspace,
+};
+use lsw_nn::{CnnConfig, CnnModel, CnnWeights, Device, Preset};
 
 use crate::util;
 
@@ -31,9 +39,39 @@ pub struct Args {
     /// Seconds of timed forward passes (after one second of warm-up), (0, 600].
     #[arg(long, value_name = "S", default_value_t = 3.0)]
     pub seconds: f64,
+    /// The forward pass's precision: `f32` or `int8`. int8 uses the model's
+    /// `int8.json`; a `--preset` network (random weights) is calibrated on the timed
+    /// windows themselves.
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
+    pub precision: Precision,
+    /// The int8 GEMM kernel (`amx`, `avx512-vnni`, `avx2`, `portable`); default: the
+    /// fastest this CPU has. An error where the CPU lacks it.
+    #[arg(long, value_name = "K", value_parser = parse_kernel)]
+    pub kernel: Option<Kernel>,
+    /// What runs the forward pass: `engine` (the pipeline's) or `candle` (the oracle,
+    /// f32 only).
+    #[arg(long, value_enum, default_value_t = Backend::Engine)]
+    pub backend: Backend,
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// One timed forward pass into the output buffer.
+type Forward = Box<dyn FnMut(&mut [f32]) -> Result<()>>;
+
+/// The forward pass `aurasense bench` times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// lsw-nn's candle-free engine (what the pipeline runs).
+    Engine,
+    /// candle's eval-mode forward (the training crate; the engine's oracle).
+    Candle,
+}
+
+fn parse_kernel(s: &str) -> Result<Kernel, String> {
+    Kernel::from_name(s)
+        .ok_or_else(|| format!("unknown kernel {s:?}: expected amx, avx512-vnni, avx2 or portable"))
 }
 
 fn parse_preset(s: &str) -> Result<Preset, String> {
@@ -49,7 +87,7 @@ pub fn flops_per_window(cfg: &CnnConfig) -> Result<f64> {
         flops += 2.0 * (*l_out * cfg.channels * c_in * cfg.kernel) as f64;
         c_in = cfg.channels;
     }
-    flops += 2.0 * (cfg.head_inputs()? * lsw_nn::model::N_CLASSES) as f64;
+    flops += 2.0 * (cfg.head_inputs()? * lsw_nn::weights::N_CLASSES) as f64;
     Ok(flops)
 }
 
@@ -87,13 +125,23 @@ pub fn run(a: Args) -> Result<()> {
         check_batch_channels(a.batch, p.cnn().channels)?;
     }
     lsw_nn::set_cpu_threads(threads);
-    let model = match (&a.preset, &a.model) {
-        (Some(p), None) => CnnModel::new(&p.cnn(), 1, &Device::Cpu)?,
-        (None, Some(dir)) => lsw_runtime::Model::load(dir)?.cnn().clone(),
+    if a.kernel.is_some() && a.precision != Precision::Int8 {
+        bail!("--kernel chooses an int8 kernel: give it with --precision int8");
+    }
+    if a.backend == Backend::Candle && a.precision != Precision::F32 {
+        bail!("--backend candle runs f32 only");
+    }
+    let (weights, int8) = match (&a.preset, &a.model) {
+        (Some(p), None) => (CnnWeights::init(&p.cnn(), 1)?, None),
+        (None, Some(dir)) => {
+            let m = lsw_runtime::Model::load(dir)?;
+            (m.weights().clone(), m.int8().cloned())
+        }
         _ => bail!("give --preset paper|fast or --model MODEL_DIR"),
     };
-    check_batch_channels(a.batch, model.config().channels)?;
-    let wl = model.window_len();
+    let cfg = weights.config().clone();
+    check_batch_channels(a.batch, cfg.channels)?;
+    let wl = cfg.in_channels() * cfg.window;
     let mut state = 0x9e37_79b9_7f4a_7c15u64;
     let windows: Vec<f32> = (0..wl * a.batch)
         .map(|_| {
@@ -104,19 +152,62 @@ pub fn run(a: Args) -> Result<()> {
         })
         .collect();
     let mut out = vec![0.0f32; a.batch];
+    let (precision, kernel, mut forward): (&str, &str, Forward) = match a.backend {
+        Backend::Candle => {
+            let model = CnnModel::from_weights(&weights, &Device::Cpu)?;
+            (
+                "f32",
+                "candle",
+                Box::new(move |out| Ok(model.score_windows_into(&windows, out)?)),
+            )
+        }
+        Backend::Engine if a.precision == Precision::Int8 => {
+            let engine = Engine::new(&weights, EngineConfig::default())?;
+            let calib = match int8 {
+                Some(c) => c,
+                None => Int8Calibration::from_windows(&engine, &windows, a.batch)?,
+            };
+            let config = EngineConfig { threads };
+            let q = match a.kernel {
+                Some(k) => Int8Engine::with_kernel(&engine, &calib, config, k)?,
+                None => Int8Engine::new(&engine, &calib, config)?,
+            };
+            let mut ws = Int8Workspace::new(&q, a.batch);
+            let batch = a.batch;
+            (
+                "int8",
+                q.kernel().name(),
+                Box::new(move |out| Ok(q.forward(&windows, batch, &mut ws, out)?)),
+            )
+        }
+        Backend::Engine => {
+            let engine = Engine::new(&weights, EngineConfig { threads })?;
+            let mut ws = Workspace::new(&engine, a.batch);
+            let batch = a.batch;
+            (
+                "f32",
+                "faer",
+                Box::new(move |out| Ok(engine.forward(&windows, batch, &mut ws, out)?)),
+            )
+        }
+    };
     let t0 = Instant::now();
     while t0.elapsed().as_secs_f64() < 1.0_f64.min(a.seconds) {
-        model.score_windows_into(&windows, &mut out)?;
+        forward(&mut out)?;
     }
     let mut iters = 0u64;
     let t1 = Instant::now();
     while iters == 0 || t1.elapsed().as_secs_f64() < a.seconds {
-        model.score_windows_into(&windows, &mut out)?;
+        forward(&mut out)?;
         iters += 1;
     }
     let secs = t1.elapsed().as_secs_f64();
     let per_window = secs / (iters as f64 * a.batch as f64);
-    let gflops = flops_per_window(model.config())? / per_window / 1e9;
+    let gflops = flops_per_window(&cfg)? / per_window / 1e9;
+    let backend = match a.backend {
+        Backend::Engine => "engine",
+        Backend::Candle => "candle",
+    };
     if a.json {
         println!(
             "{}",
@@ -125,11 +216,14 @@ pub fn run(a: Args) -> Result<()> {
                 "gflops": gflops,
                 "threads": threads,
                 "batch": a.batch,
+                "precision": precision,
+                "kernel": kernel,
+                "backend": backend,
             })
         );
     } else {
         println!(
-            "{:.3} ms per window ({gflops:.1} GFLOP/s), {threads} threads, batch {}, {} passes",
+            "{:.3} ms per window ({gflops:.1} GFLOP/s), {backend} {precision} ({kernel}), {threads} threads, batch {}, {} passes",
             per_window * 1e3,
             a.batch,
             iters

@@ -5,7 +5,9 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use lsw_runtime::{JsonLines, Model, NullSink, Output, Pipeline, PipelineConfig, ThresholdSource};
+use lsw_runtime::{
+    JsonLines, Model, NullSink, Output, Pipeline, PipelineConfig, Precision, ThresholdSource,
+};
 
 use crate::util;
 
@@ -18,6 +20,10 @@ pub struct Args {
     /// The model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
+    /// The CNN's forward pass: `f32` (default) or `int8` (needs the model's
+    /// `int8.json`, see `aurasense quantize`).
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
+    pub precision: Precision,
     /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
     #[arg(long)]
     pub threshold: Option<f64>,
@@ -44,7 +50,8 @@ pub fn run(a: Args) -> Result<()> {
         .with_context(|| format!("cannot open {}", a.recording.display()))?;
     // a file: the watchdog's wall-clock checks would measure this machine's load
     let cfg = PipelineConfig {
-        block_len: 32 * model.cnn().config().window,
+        block_len: 32 * model.config().window,
+        precision: a.precision,
         ..PipelineConfig::default()
     }
     .for_files(&model);

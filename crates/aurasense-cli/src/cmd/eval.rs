@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
-use lsw_runtime::{offline, Model, PipelineConfig};
+use lsw_runtime::{offline, Model, PipelineConfig, Precision};
 use serde_json::json;
 
 use crate::data::{self, Rec};
@@ -38,6 +38,10 @@ pub struct Args {
     /// The model folder (from `aurasense train`).
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
+    /// The CNN's forward pass: `f32` (default) or `int8` (needs the model's
+    /// `int8.json`, see `aurasense quantize`).
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
+    pub precision: Precision,
     /// Days to evaluate (comma-separated, each 1..=30).
     #[arg(long, default_value = "2", value_parser = data::parse_days)]
     pub days: data::Days,
@@ -95,9 +99,16 @@ fn rate(num: u64, den: u64) -> serde_json::Value {
 }
 
 /// Scores every recording through the pipeline, in parallel.
-fn score_all(model: &Model, recs: &[Rec], threads: usize, hidden: bool) -> Result<Vec<Scored>> {
+fn score_all(
+    model: &Model,
+    recs: &[Rec],
+    threads: usize,
+    precision: Precision,
+    hidden: bool,
+) -> Result<Vec<Scored>> {
     let cfg = PipelineConfig {
-        block_len: 32 * model.cnn().config().window,
+        block_len: 32 * model.config().window,
+        precision,
         ..PipelineConfig::default()
     };
     let bar = util::progress(recs.len() as u64, "scoring", hidden);
@@ -243,7 +254,7 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let recs = data::recordings(&a.data, &a.days.0)?;
-    let scored = score_all(&model, &recs, threads, a.no_progress)?;
+    let scored = score_all(&model, &recs, threads, a.precision, a.no_progress)?;
     let fs = model.front_end().sample_rate;
     let ecfg = EvalConfig {
         detector: model.detector().detector.clone(),

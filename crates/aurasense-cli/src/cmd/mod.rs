@@ -5,6 +5,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod detect;
 pub mod eval;
+pub mod quantize;
 pub mod record;
 pub mod run;
 pub mod score;

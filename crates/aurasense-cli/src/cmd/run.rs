@@ -25,7 +25,7 @@ use anyhow::{bail, Context, Result};
 use lsw_hw::{Recorder, StopSink};
 use lsw_runtime::{
     spawn_capture, CaptureConfig, HeartbeatConfig, JsonLines, Model, NullSink, Output, Paced,
-    Pipeline, PipelineConfig, Step, ThresholdSource, UdpHeartbeat, WatchdogConfig,
+    Pipeline, PipelineConfig, Precision, Step, ThresholdSource, UdpHeartbeat, WatchdogConfig,
 };
 
 use crate::util;
@@ -46,6 +46,10 @@ pub struct Args {
     /// The model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
+    /// The CNN's forward pass: `f32` (default) or `int8` (needs the model's
+    /// `int8.json`, see `aurasense quantize`).
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
+    pub precision: Precision,
     /// Send the heartbeat to `udp:HOST:PORT` (e.g. udp:127.0.0.1:9870).
     #[arg(long)]
     pub sink: Option<String>,
@@ -99,6 +103,7 @@ struct Limits {
     max_samples: Option<u64>,
     /// The watchdog with the wall-clock limits of the flags.
     watchdog: WatchdogConfig,
+    precision: Precision,
 }
 
 fn drive<R: Recorder, S: StopSink>(
@@ -114,6 +119,7 @@ fn drive<R: Recorder, S: StopSink>(
             // as fast as it can: the wall-clock checks would measure this machine
             limits.watchdog.clone().without_wall_clock()
         }),
+        precision: limits.precision,
         ..PipelineConfig::default()
     };
     let mut p = Pipeline::new(rec, model, &cfg, sink)?;
@@ -167,6 +173,7 @@ fn file_like<R: Recorder + Send + 'static>(
         live: true,
         max_samples: limits.max_samples,
         watchdog: limits.watchdog.clone(),
+        precision: limits.precision,
     };
     let res = with_sink(ring, model, a, &live);
     let c = thread.stop();
@@ -271,6 +278,7 @@ pub fn run(a: Args) -> Result<()> {
         live: a.source == "device",
         max_samples,
         watchdog,
+        precision: a.precision,
     };
     let stats = if a.source == "sim" || a.source.starts_with("sim:") {
         file_like(sim_source(&a.source, &model, a.seed)?, &model, &a, &limits)

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use lsw_runtime::{offline, Model, PipelineConfig};
+use lsw_runtime::{offline, Model, PipelineConfig, Precision};
 
 use crate::util;
 
@@ -18,6 +18,10 @@ pub struct Args {
     /// The model folder.
     #[arg(long, value_name = "MODEL_DIR")]
     pub model: PathBuf,
+    /// The CNN's forward pass: `f32` (default) or `int8` (needs the model's
+    /// `int8.json`, see `aurasense quantize`).
+    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
+    pub precision: Precision,
     /// The CSV to write (via a temporary sibling renamed into place; never the
     /// recording or a file of the model).
     #[arg(long, value_name = "S.csv")]
@@ -41,7 +45,8 @@ pub fn run(a: Args) -> Result<()> {
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let cfg = PipelineConfig {
-        block_len: 32 * model.cnn().config().window,
+        block_len: 32 * model.config().window,
+        precision: a.precision,
         ..PipelineConfig::default()
     };
     let bar = util::progress(0, "scoring", a.no_progress);

@@ -449,7 +449,7 @@ fn validation_threshold(
         return Ok(None);
     }
     let cfg = PipelineConfig {
-        block_len: 32 * model.cnn().config().window,
+        block_len: 32 * model.config().window,
         ..PipelineConfig::default()
     };
     let trials = data::par_map(
@@ -555,7 +555,7 @@ pub fn run(a: Args) -> Result<()> {
     drop((train, val));
     let meta = trainer.meta().clone();
     let cnn = trainer.into_model();
-    let model = Model::new(cnn, DetectorInfo::default())?;
+    let model = Model::new(cnn.weights()?, DetectorInfo::default())?;
     let (model, threshold_info) = match validation_threshold(&model, &val_recs, threads)? {
         Some((t, info)) => (
             model.with_threshold(t, ThresholdSource::ValidationKnee)?,
@@ -575,8 +575,18 @@ pub fn run(a: Args) -> Result<()> {
     // the signal-health watchdog, calibrated from healthy training recordings
     let (wd_stats, wd_files) = calibrate_watchdog(&recs, model.front_end())?;
     let model = model.with_watchdog(wd_stats.1)?;
+    // the int8 path's activation ranges, from training recordings only
+    let (int8, int8_files) = super::quantize::calibrate(
+        &model,
+        &recs,
+        super::quantize::DEFAULT_RECORDINGS,
+        super::quantize::DEFAULT_WINDOWS,
+    )?;
+    let int8_windows = int8.windows();
+    let model = model.with_int8(int8)?;
     let report = serde_json::json!({
         "watchdog": {"recordings": wd_files, "stats": wd_stats.0},
+        "int8": {"recordings": int8_files, "windows": int8_windows},
         "datasets": names,
         "train_days": a.train_days.0,
         "recordings": recs.len(),

@@ -1,9 +1,11 @@
 //! Helpers shared by the lsw-nn integration tests.
 #![allow(clippy::unwrap_used, clippy::expect_used, dead_code)]
 
+#[cfg(feature = "train")]
 use candle_core::Tensor;
 
 /// `max |a - b|` over all elements (same shapes).
+#[cfg(feature = "train")]
 pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
     (a - b)
         .unwrap()

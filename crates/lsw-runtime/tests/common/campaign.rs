@@ -120,7 +120,7 @@ pub fn model() -> Model {
         threshold_source: ThresholdSource::Given,
         ..DetectorInfo::default()
     };
-    Model::new(cnn, det).unwrap()
+    Model::new(cnn.weights().unwrap(), det).unwrap()
 }
 
 fn trials(seed: u64, scenario: Scenario) -> Vec<TrialSpec> {

@@ -37,5 +37,5 @@ pub fn tiny_model(threshold: f64, seed: u64) -> Model {
         threshold_source: ThresholdSource::Given,
         ..DetectorInfo::default()
     };
-    Model::new(cnn, det).unwrap()
+    Model::new(cnn.weights().unwrap(), det).unwrap()
 }

@@ -1,8 +1,10 @@
 //! A candle-free f32 inference engine for the CNN's eval-mode forward pass.
 //!
-//! [`Engine::from_model`] copies the weights of a [`CnnModel`] out into plain `Vec<f32>`
-//! and folds every batch norm into the convolution before it. The network is
-//! `conv (no bias) -> batch norm -> ReLU` per block (see [`crate::model`]), so batch norm
+//! [`Engine::new`] takes a network's [`CnnWeights`] (from a checkpoint folder through
+//! [`checkpoint::load_weights`](crate::checkpoint::load_weights), or, with the `train`
+//! feature, from a candle model through `Engine::from_model`), copies them into its own
+//! `Vec<f32>` and folds every batch norm into the convolution before it. The network is
+//! `conv (no bias) -> batch norm -> ReLU` per block (the `model` module of the `train` feature), so batch norm
 //! sits directly after a linear map and folds exactly: with
 //! `s[o] = gamma[o] / sqrt(running_var[o] + bn_eps)`,
 //! `w'[o, c, k] = w[o, c, k] * s[o]` and `b'[o] = beta[o] - running_mean[o] * s[o]`
@@ -33,29 +35,78 @@
 //!
 //! ```
 //! use lsw_nn::engine::{Engine, EngineConfig, Workspace};
-//! use lsw_nn::{CnnConfig, CnnModel, Device};
+//! use lsw_nn::{CnnConfig, CnnWeights};
 //! # fn main() -> lsw_nn::Result<()> {
 //! let cfg = CnnConfig { window: 64, context: 128, layers: 3, channels: 8, ..CnnConfig::paper() };
-//! let model = CnnModel::new(&cfg, 42, &Device::Cpu)?;
-//! let engine = Engine::from_model(&model)?;
+//! let weights = CnnWeights::init(&cfg, 42)?;
+//! let engine = Engine::new(&weights, EngineConfig::default())?;
 //! let mut ws = Workspace::new(&engine, 4);
 //! let windows = vec![0.1f32; 4 * engine.window_len()];
 //! let mut p = [0.0f32; 4];
 //! engine.forward(&windows, 4, &mut ws, &mut p)?;
-//! let want = model.score_windows(&windows)?;
-//! assert!(p.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-4));
+//! assert!(p.iter().all(|p| (0.0..=1.0).contains(p)));
 //! # Ok(())
 //! # }
 //! ```
 
+pub mod int8;
+mod qgemm;
+
+pub use int8::{Int8Calibration, Int8Engine, Int8Workspace};
+pub use qgemm::{qgemm, Kernel, PackedB};
+
 use std::sync::Arc;
 
-use candle_core::{Device, Tensor};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::error::{check_finite, check_len, NnError, Result};
-use crate::model::{CnnModel, N_CLASSES};
+#[cfg(feature = "train")]
+use crate::model::CnnModel;
+use crate::weights::{CnnWeights, N_CLASSES};
+
+/// The numeric precision of the CNN's forward pass.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// f32 throughout: the [`Engine`] (the reference).
+    #[default]
+    F32,
+    /// int8 convolutions on a calibrated network: the [`Int8Engine`].
+    Int8,
+}
+
+impl Precision {
+    /// `"f32"` or `"int8"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::Int8 => "int8",
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = NnError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "f32" => Ok(Self::F32),
+            "int8" => Ok(Self::Int8),
+            other => Err(NnError::InvalidData {
+                reason: format!("precision {other:?}: expected f32 or int8"),
+            }),
+        }
+    }
+}
 
 /// Settings of an [`Engine`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -171,18 +222,9 @@ impl Workspace {
     }
 }
 
-/// A variable's values as f32 on the CPU, checked against the expected length.
-fn values(model: &CnnModel, name: &str, expected: usize) -> Result<Vec<f32>> {
-    let vars = model.vars()?;
-    let var = vars
-        .iter()
-        .find(|(n, _)| n == name)
-        .map(|(_, v)| v)
-        .ok_or_else(|| NnError::InvalidData {
-            reason: format!("model has no tensor {name}"),
-        })?;
-    let t: Tensor = var.as_tensor().to_device(&Device::Cpu)?;
-    let v = t.flatten_all()?.to_vec1::<f32>()?;
+/// A tensor's values, checked against the expected length.
+fn values<'a>(weights: &'a CnnWeights, name: &str, expected: usize) -> Result<&'a [f32]> {
+    let v = weights.tensor(name)?;
     if v.len() != expected {
         return Err(NnError::InvalidData {
             reason: format!("{name}: {} values, expected {expected}", v.len()),
@@ -196,18 +238,29 @@ impl Engine {
     ///
     /// # Errors
     /// An invalid model config, a missing or mis-sized tensor, candle errors.
+    #[cfg(feature = "train")]
     pub fn from_model(model: &CnnModel) -> Result<Self> {
         Self::with_config(model, EngineConfig::default())
     }
 
-    /// Copy the weights out of `model` (eval mode: batch norm with its running
-    /// statistics, folded into the convolutions) and set up `config.threads` threads.
+    /// Copy the weights out of `model` and set up `config.threads` threads (see
+    /// [`Engine::new`]).
+    ///
+    /// # Errors
+    /// As [`Engine::new`], and candle errors.
+    #[cfg(feature = "train")]
+    pub fn with_config(model: &CnnModel, config: EngineConfig) -> Result<Self> {
+        Self::new(&model.weights()?, config)
+    }
+
+    /// The engine for `weights` (eval mode: batch norm with its running statistics,
+    /// folded into the convolutions) on `config.threads` threads.
     ///
     /// # Errors
     /// `threads == 0` or a thread pool that cannot start, an invalid model config, a
-    /// missing or mis-sized tensor, candle errors.
-    pub fn with_config(model: &CnnModel, config: EngineConfig) -> Result<Self> {
-        let cfg = model.config();
+    /// missing or mis-sized tensor.
+    pub fn new(weights: &CnnWeights, config: EngineConfig) -> Result<Self> {
+        let cfg = weights.config();
         cfg.validate()?;
         if config.threads == 0 {
             return Err(NnError::invalid("threads", 0.0, "must be >= 1"));
@@ -219,14 +272,14 @@ impl Engine {
         let mut l_in = cfg.window;
         for (i, &l_out) in lens.iter().enumerate() {
             let n = i + 1;
-            let w = values(model, &format!("conv{n}.weight"), ch * cin * kernel)?;
-            let gamma = values(model, &format!("bn{n}.weight"), ch)?;
-            let beta = values(model, &format!("bn{n}.bias"), ch)?;
-            let mean = values(model, &format!("bn{n}.running_mean"), ch)?;
-            let var = values(model, &format!("bn{n}.running_var"), ch)?;
+            let w = values(weights, &format!("conv{n}.weight"), ch * cin * kernel)?;
+            let gamma = values(weights, &format!("bn{n}.weight"), ch)?;
+            let beta = values(weights, &format!("bn{n}.bias"), ch)?;
+            let mean = values(weights, &format!("bn{n}.running_mean"), ch)?;
+            let var = values(weights, &format!("bn{n}.running_var"), ch)?;
             let scale: Vec<f64> = gamma
                 .iter()
-                .zip(&var)
+                .zip(var)
                 .map(|(&g, &v)| f64::from(g) / (f64::from(v) + cfg.bn_eps).sqrt())
                 .collect();
             let mut wf = vec![0.0f32; kernel * cin * ch];
@@ -258,8 +311,8 @@ impl Engine {
             l_in = l_out;
         }
         let t_last = l_in;
-        let hw = values(model, "head.weight", N_CLASSES * ch * t_last)?;
-        let hb = values(model, "head.bias", N_CLASSES)?;
+        let hw = values(weights, "head.weight", N_CLASSES * ch * t_last)?;
+        let hb = values(weights, "head.bias", N_CLASSES)?;
         // candle flattens [C, T] as c * T + t; the engine's head input is t * C + c.
         let mut head_w = vec![0.0f32; N_CLASSES * ch * t_last];
         for j in 0..N_CLASSES {
@@ -309,11 +362,12 @@ impl Engine {
         self.threads
     }
 
-    /// p(obstacle) of each of `batch` windows into `out`, exactly what
-    /// [`CnnModel::score_windows_into`] computes (eval mode) up to f32 rounding.
+    /// p(obstacle) of each of `batch` windows into `out`, exactly what candle's
+    /// eval-mode forward (`CnnModel::score_windows_into`, `train` feature) computes up to
+    /// f32 rounding.
     ///
     /// `input` is `batch x in_channels x window` values, channel-major per window (the
-    /// layout of [`CnnModel::score_windows`]); `out` holds `batch` values. Allocates
+    /// layout of `CnnModel::score_windows`); `out` holds `batch` values. Allocates
     /// nothing.
     ///
     /// # Errors
@@ -328,32 +382,17 @@ impl Engine {
         ws: &mut Workspace,
         out: &mut [f32],
     ) -> Result<()> {
-        if batch == 0 {
-            return Err(NnError::invalid("batch", 0.0, "must be >= 1"));
-        }
-        if batch > ws.max_batch {
-            return Err(NnError::invalid(
-                "batch",
-                batch as f64,
-                format!("exceeds the workspace's max_batch ({})", ws.max_batch),
-            ));
-        }
-        if ws.acts.len() != self.layers.len() + 1
-            || !geometry(&self.layers).eq(ws.geometry.iter().copied())
-        {
-            return Err(NnError::invalid(
-                "workspace",
-                f64::NAN,
-                "made for a network of another shape",
-            ));
-        }
-        check_len(
-            "input",
-            batch.saturating_mul(self.window_len()),
-            input.len(),
+        check_forward(
+            ForwardArgs {
+                batch,
+                max_batch: ws.max_batch,
+                workspace_matches: ws.acts.len() == self.layers.len() + 1
+                    && geometry(&self.layers).eq(ws.geometry.iter().copied()),
+                window_len: self.window_len(),
+            },
+            input,
+            out,
         )?;
-        check_len("out", batch, out.len())?;
-        check_finite("input", input)?;
         if self.pool.is_none() {
             // One thread: window by window, so that each layer's working set stays in
             // cache.
@@ -457,4 +496,42 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         }
     }
     acc.iter().sum::<f32>() + tail
+}
+
+/// What [`check_forward`] checks of a forward pass's arguments.
+pub(crate) struct ForwardArgs {
+    /// Windows asked for.
+    pub(crate) batch: usize,
+    /// The workspace's largest batch.
+    pub(crate) max_batch: usize,
+    /// Whether the workspace was made for this network.
+    pub(crate) workspace_matches: bool,
+    /// Values per window.
+    pub(crate) window_len: usize,
+}
+
+/// The argument checks every engine's `forward` makes, in order: a batch of at least 1
+/// and at most the workspace's, a workspace of this network, `input` and `out` of the
+/// right lengths, finite input.
+pub(crate) fn check_forward(a: ForwardArgs, input: &[f32], out: &[f32]) -> Result<()> {
+    if a.batch == 0 {
+        return Err(NnError::invalid("batch", 0.0, "must be >= 1"));
+    }
+    if a.batch > a.max_batch {
+        return Err(NnError::invalid(
+            "batch",
+            a.batch as f64,
+            format!("exceeds the workspace's max_batch ({})", a.max_batch),
+        ));
+    }
+    if !a.workspace_matches {
+        return Err(NnError::invalid(
+            "workspace",
+            f64::NAN,
+            "made for a network of another shape",
+        ));
+    }
+    check_len("input", a.batch.saturating_mul(a.window_len), input.len())?;
+    check_len("out", a.batch, out.len())?;
+    check_finite("input", input)
 }
