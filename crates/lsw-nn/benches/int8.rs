@@ -6,12 +6,18 @@
 //! Run: `cargo bench -p lsw-nn --bench int8`. Criterion reports time per call; divide by
 //! the batch for per-window latency (the throughput line gives windows/s). The paper
 //! network is 217 M multiply-adds (436 MFLOP) per window.
+//!
+//! The group `qgemm_paper_layers` times the int8 GEMM alone (`engine::qgemm`, weights
+//! prepacked and hot in cache) on the seven layer shapes of that network at batch 1
+//! (`m` rows x `kdim` x 256 columns), per kernel, on 1 and 2 threads:
+//! `cargo bench -p lsw-nn --bench int8 -- qgemm`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use lsw_nn::engine::{
-    Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Kernel, Workspace,
+    qgemm, Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Kernel, PackedB,
+    Workspace,
 };
 use lsw_nn::{CnnConfig, CnnModel, Device, Feature};
 
@@ -72,5 +78,57 @@ fn bench_int8(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench_int8);
+/// The paper network's GEMMs at batch 1 with 2 input channels: `(m, kdim, lda)`, `n`
+/// = 256 (layer 1: kdim 7 x 2, rows 2 x 2 apart; layers 2-7: kdim 7 x 256, rows 2 x 256
+/// apart).
+const LAYERS: [(usize, usize, usize); 7] = [
+    (480, 14, 4),
+    (240, 1792, 512),
+    (120, 1792, 512),
+    (60, 1792, 512),
+    (30, 1792, 512),
+    (15, 1792, 512),
+    (8, 1792, 512),
+];
+
+fn bench_qgemm(c: &mut Criterion) {
+    const N: usize = 256;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("rayon pool");
+    let mut group = c.benchmark_group("qgemm_paper_layers");
+    group.warm_up_time(Duration::from_millis(500));
+    group.measurement_time(Duration::from_secs(1));
+    for &(m, kdim, lda) in &LAYERS {
+        let a: Vec<u8> = (0..(m - 1) * lda + kdim + 64)
+            .map(|i| (i * 7919 % 251) as u8)
+            .collect();
+        let w: Vec<i8> = (0..kdim * N)
+            .map(|i| ((i * 104_729 % 255) as i32 - 127) as i8)
+            .collect();
+        let b = PackedB::new(&w, kdim, N).expect("packed weights");
+        let mut out = vec![0i32; m * N];
+        group.throughput(Throughput::Elements((2 * m * kdim * N) as u64));
+        for kernel in Kernel::available() {
+            for threads in [1usize, 2] {
+                if kernel == Kernel::Portable && threads == 2 {
+                    continue;
+                }
+                group.sample_size(if kernel == Kernel::Portable { 10 } else { 30 });
+                let p = (threads == 2).then_some(&pool);
+                let id = BenchmarkId::new(
+                    format!("{}/threads{threads}", kernel.name()),
+                    format!("m{m}_k{kdim}"),
+                );
+                group.bench_function(id, |bench| {
+                    bench.iter(|| qgemm(kernel, &a, m, lda, &b, &mut out, p).expect("qgemm"))
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_int8, bench_qgemm);
 criterion_main!(benches);

@@ -4,9 +4,11 @@
 //! bad inputs.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use candle_core::Tensor;
+mod common;
+
+use common::perturbed_model as model;
 use lsw_nn::engine::{Engine, EngineConfig, Workspace};
-use lsw_nn::{CnnConfig, CnnModel, Device, Feature, NnError};
+use lsw_nn::{CnnConfig, Device, Feature, NnError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -20,31 +22,6 @@ fn features(n: usize) -> Vec<Feature> {
         Feature::AnalyticImag,
     ][..n]
         .to_vec()
-}
-
-/// A model whose batch norms are far from the identity (random affine parameters and
-/// running statistics) and whose head has a non-zero bias, so that folding is tested.
-fn model(cfg: &CnnConfig, seed: u64) -> CnnModel {
-    let m = CnnModel::new(cfg, seed, &Device::Cpu).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-    for (name, var) in m.vars().unwrap() {
-        let n = var.elem_count();
-        let (lo, hi) = if name.ends_with(".running_var") {
-            (0.6, 1.6)
-        } else if name.starts_with("bn") && name.ends_with(".weight") {
-            (0.7, 1.3)
-        } else if name.ends_with(".running_mean") || name.starts_with("bn") {
-            (-0.3, 0.3)
-        } else if name == "head.bias" {
-            (-0.5, 0.5)
-        } else {
-            continue;
-        };
-        let v: Vec<f32> = (0..n).map(|_| rng.random_range(lo..hi)).collect();
-        var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
-            .unwrap();
-    }
-    m
 }
 
 fn windows(len: usize, seed: u64) -> Vec<f32> {

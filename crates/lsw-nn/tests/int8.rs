@@ -7,11 +7,13 @@
 //! refused; bad forward arguments are typed errors.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use candle_core::Tensor;
+mod common;
+
+use common::perturbed_model as model;
 use lsw_nn::engine::{
     qgemm, Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Kernel, PackedB,
 };
-use lsw_nn::{CnnConfig, CnnModel, Device, NnError};
+use lsw_nn::{CnnConfig, NnError};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -131,30 +133,6 @@ fn small_cfg() -> CnnConfig {
     }
 }
 
-/// A model with batch norms away from the identity and a non-zero head bias.
-fn model(cfg: &CnnConfig, seed: u64) -> CnnModel {
-    let m = CnnModel::new(cfg, seed, &Device::Cpu).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-    for (name, var) in m.vars().unwrap() {
-        let n = var.elem_count();
-        let (lo, hi) = if name.ends_with(".running_var") {
-            (0.6, 1.6)
-        } else if name.starts_with("bn") && name.ends_with(".weight") {
-            (0.7, 1.3)
-        } else if name.ends_with(".running_mean") || name.starts_with("bn") {
-            (-0.3, 0.3)
-        } else if name == "head.bias" {
-            (-0.5, 0.5)
-        } else {
-            continue;
-        };
-        let v: Vec<f32> = (0..n).map(|_| rng.random_range(lo..hi)).collect();
-        var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
-            .unwrap();
-    }
-    m
-}
-
 /// Calibration-like windows: smooth random signals around zero (z-scored features).
 fn windows(n: usize, len: usize, seed: u64) -> Vec<f32> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -260,6 +238,8 @@ fn mismatched_or_bad_calibration_is_refused() {
     let wl = engine.window_len();
     let calib = Int8Calibration::from_windows(&engine, &windows(8, wl, 1), 8).unwrap();
     let cfg = EngineConfig::default();
+    // the config-only check accepts the calibration's own network
+    calib.check_config(&small_cfg()).unwrap();
 
     // Another network: more channels, another depth.
     for other in [
@@ -274,6 +254,9 @@ fn mismatched_or_bad_calibration_is_refused() {
     ] {
         let e2 = Engine::from_model(&model(&other, 5)).unwrap();
         let err = Int8Engine::new(&e2, &calib, cfg).unwrap_err();
+        assert!(matches!(err, NnError::InvalidData { .. }), "{err}");
+        // and the config-only check refuses it the same way
+        let err = calib.check_config(&other).unwrap_err();
         assert!(matches!(err, NnError::InvalidData { .. }), "{err}");
     }
 
@@ -385,106 +368,4 @@ fn forward_refuses_bad_arguments() {
     let big = vec![1e30f32; wl];
     q.forward(&big, 1, &mut ws, &mut out[..1]).unwrap();
     assert!((0.0..=1.0).contains(&out[0]));
-}
-
-/// Per-GEMM throughput of each kernel on the paper network's layer shapes (batch 1,
-/// 2 input channels). Timing only: run it in release,
-/// `cargo test --release -p lsw-nn --test int8 -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn qgemm_layer_timings() {
-    let shapes = [
-        (480usize, 14usize, 4usize),
-        (240, 1792, 512),
-        (120, 1792, 512),
-        (60, 1792, 512),
-        (30, 1792, 512),
-        (15, 1792, 512),
-        (8, 1792, 512),
-    ];
-    let two = pool(2);
-    for (k, p) in Kernel::available()
-        .into_iter()
-        .flat_map(|k| [(k, None), (k, Some(&two))])
-    {
-        if k == Kernel::Portable && p.is_some() {
-            continue;
-        }
-        let mut total = 0.0f64;
-        let mut line = String::new();
-        for &(m, kdim, lda) in &shapes {
-            let (a, w) = random_problem(1, m, kdim, 256, lda, 64);
-            let b = PackedB::new(&w, kdim, 256).unwrap();
-            let mut c = vec![0i32; m * 256];
-            let reps = if k == Kernel::Portable { 3 } else { 200 };
-            let t = std::time::Instant::now();
-            for _ in 0..reps {
-                qgemm(k, &a, m, lda, &b, &mut c, p).unwrap();
-            }
-            let s = t.elapsed().as_secs_f64() / reps as f64;
-            total += s;
-            let gops = 2.0 * (m * kdim * 256) as f64 / s / 1e9;
-            line += &format!(" m{m}:{:.1}us/{gops:.0}GOP/s", s * 1e6);
-        }
-        let threads = if p.is_some() { 2 } else { 1 };
-        eprintln!("{k} threads {threads}: total {:.3} ms;{line}", total * 1e3);
-    }
-}
-
-/// The paper network (2 input channels) per window: 10 windows as one batch against 10
-/// calls of batch 1, interleaved, best of 15 rounds (robust on a shared machine).
-/// Timing only: `cargo test --release -p lsw-nn --test int8 -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn paper_network_batch_vs_single() {
-    let cfg = CnnConfig {
-        features: vec![lsw_nn::Feature::Envelope, lsw_nn::Feature::PhaseDeviation],
-        ..CnnConfig::paper()
-    };
-    let engine = Engine::from_model(&CnnModel::new(&cfg, 0, &Device::Cpu).unwrap()).unwrap();
-    let wl = engine.window_len();
-    let calib = Int8Calibration::from_windows(&engine, &windows(8, wl, 1), 8).unwrap();
-    let x = windows(10, wl, 2);
-    let mut out = [0.0f32; 10];
-    for k in Kernel::available() {
-        if k == Kernel::Portable {
-            continue;
-        }
-        let q = Int8Engine::with_kernel(&engine, &calib, EngineConfig::default(), k).unwrap();
-        let mut ws = Int8Workspace::new(&q, 10);
-        let (mut single, mut batch) = (f64::MAX, f64::MAX);
-        for _ in 0..15 {
-            let t = std::time::Instant::now();
-            for i in 0..10 {
-                q.forward(&x[i * wl..(i + 1) * wl], 1, &mut ws, &mut out[i..i + 1])
-                    .unwrap();
-            }
-            single = single.min(t.elapsed().as_secs_f64() / 10.0);
-            let t = std::time::Instant::now();
-            q.forward(&x, 10, &mut ws, &mut out).unwrap();
-            batch = batch.min(t.elapsed().as_secs_f64() / 10.0);
-        }
-        let q2 = Int8Engine::with_kernel(&engine, &calib, EngineConfig { threads: 2 }, k).unwrap();
-        let mut ws2 = Int8Workspace::new(&q2, 10);
-        let (mut single2, mut batch2) = (f64::MAX, f64::MAX);
-        for _ in 0..15 {
-            let t = std::time::Instant::now();
-            for i in 0..10 {
-                q2.forward(&x[i * wl..(i + 1) * wl], 1, &mut ws2, &mut out[i..i + 1])
-                    .unwrap();
-            }
-            single2 = single2.min(t.elapsed().as_secs_f64() / 10.0);
-            let t = std::time::Instant::now();
-            q2.forward(&x, 10, &mut ws2, &mut out).unwrap();
-            batch2 = batch2.min(t.elapsed().as_secs_f64() / 10.0);
-        }
-        eprintln!(
-            "{k}: ms per window (best of 15), 1 thread: batch 1 {:.3}, batch 10 {:.3}; \
-             2 threads: batch 1 {:.3}, batch 10 {:.3}",
-            single * 1e3,
-            batch * 1e3,
-            single2 * 1e3,
-            batch2 * 1e3
-        );
-    }
 }

@@ -21,7 +21,7 @@ use std::sync::Arc;
 
 use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
-use lsw_nn::engine::{Engine, EngineConfig, Int8Calibration, Int8Engine};
+use lsw_nn::engine::{Engine, EngineConfig, Int8Calibration};
 use lsw_nn::{CnnConfig, CnnWeights, FeatureSeries, TrainingMeta};
 use serde::{Deserialize, Serialize};
 
@@ -300,8 +300,7 @@ impl Model {
     /// # Errors
     /// A calibration of another network or version.
     pub fn with_int8(mut self, calibration: Int8Calibration) -> Result<Self> {
-        let engine = Engine::new(&self.weights, EngineConfig::default())?;
-        Int8Engine::new(&engine, &calibration, EngineConfig::default())?;
+        calibration.check_config(self.config())?;
         self.int8 = Some(calibration);
         Ok(self)
     }

@@ -339,22 +339,37 @@ impl Int8Calibration {
 
     /// Check that this calibration was made for `engine`'s network.
     fn check_matches(&self, engine: &Engine) -> Result<()> {
-        self.validate()?;
         let shape: Vec<usize> = engine.layers.iter().map(|l| l.cin).collect();
-        if self.in_channels != engine.in_channels
-            || self.window != engine.window
-            || self.layer_inputs != shape
-        {
+        self.check_shape(engine.in_channels, engine.window, &shape)
+    }
+
+    /// Check the version and that this calibration was made for a network of `config`'s
+    /// shape (what [`Int8Engine::new`] checks, without building an engine).
+    ///
+    /// # Errors
+    /// [`NnError::InvalidData`] for another version, bad ranges or another shape.
+    pub fn check_config(&self, config: &crate::CnnConfig) -> Result<()> {
+        let shape: Vec<usize> = (0..config.layers)
+            .map(|i| {
+                if i == 0 {
+                    config.in_channels()
+                } else {
+                    config.channels
+                }
+            })
+            .collect();
+        self.check_shape(config.in_channels(), config.window, &shape)
+    }
+
+    /// [`Int8Calibration::validate`], then the input and the layers' input channels.
+    fn check_shape(&self, in_channels: usize, window: usize, shape: &[usize]) -> Result<()> {
+        self.validate()?;
+        if self.in_channels != in_channels || self.window != window || self.layer_inputs != shape {
             return Err(NnError::InvalidData {
                 reason: format!(
                     "int8 calibration for {} x {} input, layer inputs {:?}; the engine has \
                      {} x {}, {:?}",
-                    self.in_channels,
-                    self.window,
-                    self.layer_inputs,
-                    engine.in_channels,
-                    engine.window,
-                    shape
+                    self.in_channels, self.window, self.layer_inputs, in_channels, window, shape
                 ),
             });
         }
