@@ -60,7 +60,7 @@ fn parse(args: impl Iterator<Item = String>) -> Result<Option<Args>> {
     let mut a = Args {
         input: String::new(),
         output: String::new(),
-        carrier_hz: lsw_dsp::PAPER_CARRIER_HZ,
+        carrier_hz: lsw_core::PAPER_CARRIER_HZ,
         rate: 2000.0,
         f_min: 1.0,
         f_max: 500.0,

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
-use lsw_hw::{ArmMotion, Dataset, RecordingMeta};
+use lsw_hw::{Dataset, RecordingMeta};
 
 /// Scenario of the paper's static-object approaches with the arm moving.
 pub const STATIC_OBJECT_SCENARIO: &str = "field-moving-arm-static-object";
@@ -64,10 +64,7 @@ impl Rec {
             day: self.meta.day,
             duration_s,
             impact_time_s: self.meta.impact_time_s,
-            arm_motion: match self.meta.arm_motion {
-                ArmMotion::Still => lsw_detect::ArmMotion::Still,
-                ArmMotion::Trajectory | ArmMotion::Random => lsw_detect::ArmMotion::Moving,
-            },
+            arm_motion: self.meta.arm_motion,
         }
     }
 }

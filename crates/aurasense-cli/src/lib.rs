@@ -5,6 +5,16 @@
 //! building blocks (for example [`cmd::eval::evaluate`]) serve the workspace's
 //! examples.
 //!
+//! ```
+//! use aurasense_cli::{Cli, Command};
+//! use clap::Parser;
+//! let cli = Cli::try_parse_from(["aurasense", "bench", "--preset", "fast", "--json"])?;
+//! assert!(matches!(cli.command, Command::Bench(_)));
+//! // a bad command line is clap's error, never a panic
+//! assert!(Cli::try_parse_from(["aurasense", "bench", "--threads", "many"]).is_err());
+//! # Ok::<(), clap::Error>(())
+//! ```
+//!
 //! Every subcommand prints its options with `--help`. Exit codes: 0 success, 1 a failed
 //! run (bad input file, unreadable model, ...), 2 a bad command line (clap's own).
 //! Errors are one line on stderr, `error: <what> (<cause>: <cause>...)`.

@@ -143,6 +143,59 @@ pub fn progress(len: u64, msg: &str, hidden: bool) -> ProgressBar {
     pb
 }
 
+/// Training progress on stderr: one bar per epoch (`epoch N [====>   ] step/steps loss
+/// .. acc .. (elapsed)`), left on screen with the epoch's training and validation
+/// metrics. Hidden when `hidden` (`--no-progress`) or when stderr is not a terminal
+/// (indicatif's own check).
+#[derive(Debug)]
+pub struct EpochBars {
+    hidden: bool,
+    bar: Option<ProgressBar>,
+}
+
+impl EpochBars {
+    /// Bars on stderr, or none at all when `hidden`.
+    pub fn new(hidden: bool) -> Self {
+        Self { hidden, bar: None }
+    }
+}
+
+impl lsw_nn::Progress for EpochBars {
+    fn start_epoch(&mut self, epoch: usize, steps: usize) {
+        let bar = if self.hidden {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(steps as u64)
+        };
+        if let Ok(style) =
+            ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+        {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(epoch.to_string());
+        self.bar = Some(bar);
+    }
+
+    fn step(&mut self, _step: usize, mean_loss: f64, mean_accuracy: f64) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("loss {mean_loss:.4} acc {mean_accuracy:.3}"));
+            bar.inc(1);
+        }
+    }
+
+    fn finish_epoch(&mut self, m: &lsw_nn::checkpoint::EpochMetrics) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_with_message(format!(
+                "loss {:.4} acc {:.3} | val loss {} acc {}",
+                m.train_loss,
+                m.train_accuracy,
+                m.val_loss.map_or("-".into(), |v| format!("{v:.4}")),
+                m.val_accuracy.map_or("-".into(), |v| format!("{v:.3}")),
+            ));
+        }
+    }
+}
+
 /// Parses `--precision`: `f32` or `int8`.
 pub fn parse_precision(s: &str) -> std::result::Result<lsw_runtime::Precision, String> {
     s.parse().map_err(|e: lsw_nn::NnError| e.to_string())

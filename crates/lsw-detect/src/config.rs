@@ -16,8 +16,6 @@ pub const PAPER_HOP_WINDOWS: usize = 10;
 /// The paper's decision threshold on the mean score, 0.717 ("the inflection point of
 /// the combined ROC curve").
 pub const PAPER_THRESHOLD: f64 = 0.717;
-/// The paper's recorder sample rate, 96 kHz.
-pub const PAPER_SAMPLE_RATE_HZ: f64 = 96_000.0;
 /// The paper's measured system response time t_d, about 150 ms.
 pub const PAPER_RESPONSE_TIME_S: f64 = 0.150;
 /// Most windows a detector averages or hops over (1000 s at 0.01 s windows).

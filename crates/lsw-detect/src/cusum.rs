@@ -15,7 +15,8 @@ use lsw_dsp::cusum::{ChangeDirection, CusumConfig, StreamingCusum};
 use serde::{Deserialize, Serialize};
 
 use crate::detector::{Detector, DetectorState, Event, EventKind};
-use crate::error::{check_finite_f64, DetectError, Result};
+use crate::error::{DetectError, Result};
+use lsw_core::check_finite_f64;
 
 /// Which CUSUM alarms stop the robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
@@ -50,7 +51,7 @@ impl Default for CusumDetectorConfig {
     fn default() -> Self {
         Self {
             cusum: CusumConfig::default(),
-            sample_rate_hz: crate::config::PAPER_SAMPLE_RATE_HZ,
+            sample_rate_hz: f64::from(lsw_core::PAPER_SAMPLE_RATE_HZ),
             hold_s: 0.3,
             directions: Directions::Both,
         }
@@ -136,7 +137,7 @@ impl CusumDetector {
 impl Detector for CusumDetector {
     fn push(&mut self, x: f32) -> Result<Option<Event>> {
         let x = f64::from(x);
-        check_finite_f64(std::slice::from_ref(&x))?;
+        check_finite_f64("x", std::slice::from_ref(&x))?;
         let (gp, gn) = (self.cusum.gp(), self.cusum.gn());
         let alarm = self.cusum.push(x)?;
         let s = x - self.prev;

@@ -1,5 +1,6 @@
 //! The error type of every fallible operation in this crate.
 
+use lsw_core::{Class, ErrorKind, ParamError};
 use thiserror::Error;
 
 /// Everything that can go wrong in `lsw-detect`.
@@ -123,50 +124,60 @@ pub enum DetectError {
     },
 }
 
-/// The two classes of the evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Class {
-    /// An obstacle approaching (a 0.3 s window from 0.5 s to 0.2 s before impact).
-    Positive,
-    /// Nothing near.
-    Negative,
-}
-
-impl std::fmt::Display for Class {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Class::Positive => "positive",
-            Class::Negative => "negative",
-        })
-    }
-}
-
 /// `Result` with [`DetectError`].
 pub type Result<T, E = DetectError> = std::result::Result<T, E>;
 
 impl DetectError {
     /// Shorthand for [`DetectError::InvalidParameter`].
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        DetectError::InvalidParameter {
-            name,
-            value,
-            reason: reason.into(),
+        ParamError::invalid(name, value, reason).into()
+    }
+
+    /// What kind of failure this is: the signal layer's kind for
+    /// [`DetectError::Dsp`] and for an error inside a trial, [`ErrorKind::Io`] for a
+    /// plot that could not be written, and [`ErrorKind::InvalidInput`] for everything
+    /// else (bad parameters, scores, thresholds, trials).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            DetectError::Dsp(e) => e.kind(),
+            DetectError::InTrial { cause, .. } => cause.kind(),
+            DetectError::Plot { .. } => ErrorKind::Io,
+            _ => ErrorKind::InvalidInput,
         }
     }
 }
 
-/// Returns an error naming the first non-finite value of `x`, if any.
-///
-/// # Errors
-/// [`DetectError::NonFiniteScore`].
-pub fn check_finite_f64(x: &[f64]) -> Result<()> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(DetectError::NonFiniteScore {
-            index,
-            value: x[index],
-        }),
-        None => Ok(()),
+impl From<ParamError> for DetectError {
+    fn from(e: ParamError) -> Self {
+        match e {
+            ParamError::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => DetectError::InvalidParameter {
+                name,
+                value,
+                reason,
+            },
+            ParamError::LengthMismatch {
+                name,
+                expected,
+                got,
+            } => DetectError::LengthMismatch {
+                name,
+                expected,
+                got,
+            },
+            // the values this crate checks are scores
+            ParamError::NonFinite { index, value, .. } => {
+                DetectError::NonFiniteScore { index, value }
+            }
+            ParamError::TooShort { needed, got } => DetectError::LengthMismatch {
+                name: "input",
+                expected: needed,
+                got,
+            },
+        }
     }
 }
 
@@ -175,7 +186,7 @@ pub fn check_finite_f64(x: &[f64]) -> Result<()> {
 /// # Errors
 /// [`DetectError::NonFiniteScore`] or [`DetectError::ScoreOutOfRange`] for the first
 /// offending value.
-pub fn check_probabilities(x: &[f32]) -> Result<()> {
+pub(crate) fn check_probabilities(x: &[f32]) -> Result<()> {
     for (index, &v) in x.iter().enumerate() {
         if !v.is_finite() {
             return Err(DetectError::NonFiniteScore {
@@ -197,7 +208,7 @@ pub fn check_probabilities(x: &[f32]) -> Result<()> {
 ///
 /// # Errors
 /// [`DetectError::ThresholdOutOfRange`].
-pub fn check_threshold(threshold: f64) -> Result<()> {
+pub(crate) fn check_threshold(threshold: f64) -> Result<()> {
     if threshold.is_finite() && (0.0..=1.0).contains(&threshold) {
         Ok(())
     } else {

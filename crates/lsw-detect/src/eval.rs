@@ -38,23 +38,14 @@
 
 use std::collections::BTreeMap;
 
+use lsw_core::ArmMotion;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{DetectorConfig, PAPER_RESPONSE_TIME_S, PAPER_SAMPLE_RATE_HZ};
+use crate::config::{DetectorConfig, PAPER_RESPONSE_TIME_S};
 use crate::detector::{window_mean, Detector, EventKind, MeanDetector};
 use crate::error::{check_probabilities, DetectError, Result};
 use crate::roc::{Confusion, Intermediate, Roc};
 use crate::threshold::ThresholdChoice;
-
-/// Whether the arm moved during a recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ArmMotion {
-    /// The arm held its pose.
-    Still,
-    /// The arm moved (repeatable or random trajectory).
-    Moving,
-}
 
 /// The metadata of one recording.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -117,7 +108,7 @@ impl Default for EvalConfig {
     fn default() -> Self {
         Self {
             detector: DetectorConfig::default(),
-            sample_rate_hz: PAPER_SAMPLE_RATE_HZ,
+            sample_rate_hz: f64::from(lsw_core::PAPER_SAMPLE_RATE_HZ),
             positive_start_before_impact_s: 0.5,
             positive_end_before_impact_s: 0.2,
             negative_stride_windows: 30,
@@ -275,10 +266,11 @@ fn check_trial(t: &TrialScores) -> Result<()> {
 /// impact (see the module docs for the arithmetic).
 ///
 /// ```
-/// use lsw_detect::{positive_window, ArmMotion, EvalConfig, Trial, TrialScores};
+/// use lsw_core::ArmMotion;
+/// use lsw_detect::{positive_window, EvalConfig, Trial, TrialScores};
 /// let trial = Trial {
 ///     id: "t".into(), scenario: "s".into(), object: Some("hand".into()), day: 1,
-///     duration_s: 6.0, impact_time_s: Some(5.0), arm_motion: ArmMotion::Moving,
+///     duration_s: 6.0, impact_time_s: Some(5.0), arm_motion: ArmMotion::Trajectory,
 /// };
 /// let t = TrialScores { trial, start_s: 0.0, scores: vec![0.0; 600] };
 /// let w = positive_window(&t, &EvalConfig::default())?;
@@ -609,9 +601,10 @@ where
             .entry(t.day.to_string())
             .or_default()
             .add(p.positive, predicted);
-        let motion = match t.arm_motion {
-            ArmMotion::Still => "still",
-            ArmMotion::Moving => "moving",
+        let motion = if t.arm_motion.is_moving() {
+            "moving"
+        } else {
+            "still"
         };
         per_motion
             .entry(motion.into())

@@ -13,12 +13,12 @@
 //!     lead time, false stops per minute ─► EvalReport (serde)
 //! ```
 //!
-//! - [`detector`]: the [`Detector`] trait, [`MeanDetector`], events and sinks.
-//! - [`cusum`]: [`CusumDetector`] on the envelope (uses `lsw_dsp::cusum`).
-//! - [`roc`]: [`Roc`] and [`roc_auc`] with scikit-learn's conventions, [`Confusion`].
-//! - [`threshold`]: knee, Youden's J, lowest threshold for a TNR target.
-//! - [`eval`]: [`Trial`], [`TrialScores`], [`evaluate`], [`EvalReport`], [`Split`].
-//! - [`speed`]: the approach-speed limit `v_max = D / t_d`.
+//! - The [`Detector`] trait, [`MeanDetector`], events and sinks.
+//! - [`CusumDetector`] on the envelope (uses `lsw_dsp::cusum`).
+//! - [`Roc`] and [`roc_auc`] with scikit-learn's conventions, [`Confusion`].
+//! - [`ThresholdChoice`]: knee, Youden's J, lowest threshold for a TNR target.
+//! - Evaluation (feature `eval`, default): [`Trial`], [`TrialScores`], [`evaluate`], [`EvalReport`], [`Split`].
+//! - [`speed_limit`]: the approach-speed limit `v_max = D / t_d`.
 //! - `plot` (feature `plots`, default): ROC and score-trace plots, PNG and SVG.
 //!
 //! Conventions: a score is a probability in `[0, 1]` (higher = obstacle); a decision is
@@ -42,36 +42,44 @@
 //! ```
 
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used))]
+// The crate docs name the evaluation items, which exist only with the `eval` feature.
+#![cfg_attr(not(feature = "eval"), allow(rustdoc::broken_intra_doc_links))]
 
-pub mod config;
-pub mod cusum;
-pub mod detector;
-pub mod error;
-pub mod eval;
+mod config;
+mod cusum;
+mod detector;
+mod error;
+#[cfg(feature = "eval")]
+mod eval;
 #[cfg(feature = "plots")]
 pub mod plot;
-pub mod roc;
-pub mod speed;
-pub mod threshold;
+#[cfg(feature = "eval")]
+mod roc;
+mod speed;
+#[cfg(feature = "eval")]
+mod threshold;
 
 pub use config::{
     DetectorConfig, Rearm, MAX_DETECTOR_WINDOWS, PAPER_HOP_WINDOWS, PAPER_N_WINDOWS,
-    PAPER_RESPONSE_TIME_S, PAPER_SAMPLE_RATE_HZ, PAPER_THRESHOLD, PAPER_WINDOW_S,
+    PAPER_RESPONSE_TIME_S, PAPER_THRESHOLD, PAPER_WINDOW_S,
 };
 pub use cusum::{CusumDetector, CusumDetectorConfig, Directions};
 pub use detector::{
     run_mean_detector, window_mean, Decision, Detector, DetectorState, Event, EventCount,
     EventKind, EventSink, FnSink, MeanDetector,
 };
-pub use error::{Class, DetectError, Result};
+pub use error::{DetectError, Result};
+#[cfg(feature = "eval")]
 pub use eval::{
-    datapoints, evaluate, negative_windows, positive_window, ArmMotion, Datapoint, EvalConfig,
-    EvalReport, FalseStopSummary, GroupRates, LeadTimeSummary, Rates, Split, Trial, TrialOutcome,
-    TrialScores, WindowBounds,
+    datapoints, evaluate, negative_windows, positive_window, Datapoint, EvalConfig, EvalReport,
+    FalseStopSummary, GroupRates, LeadTimeSummary, Rates, Split, Trial, TrialOutcome, TrialScores,
+    WindowBounds,
 };
+#[cfg(feature = "eval")]
 pub use roc::{roc_auc, Confusion, Intermediate, Roc};
 pub use speed::{
     required_detection_distance, speed_limit, SpeedLimitConfig, PAPER_DETECTION_DISTANCE_M,
     PAPER_WORST_DETECTION_DISTANCE_M,
 };
+#[cfg(feature = "eval")]
 pub use threshold::{ThresholdChoice, ThresholdMethod};

@@ -10,6 +10,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -173,6 +174,90 @@ fn mark_color(i: usize) -> RGBColor {
     [RED, MAGENTA, RGBColor(0, 150, 0), CYAN][i % 4]
 }
 
+/// A chart with `f64` axes.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The frame of one chart: caption, margin, label areas and axis descriptions.
+struct Frame<'a> {
+    caption: Option<String>,
+    margin: u32,
+    x_label_area: u32,
+    y_label_area: u32,
+    x_desc: Option<&'a str>,
+    y_desc: &'a str,
+    /// Font size of the axis descriptions.
+    desc_size: u32,
+}
+
+/// A chart of `x` against `y` on `area`, framed by `frame`, its mesh drawn.
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    frame: Frame<'_>,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> std::result::Result<Chart<'a, DB>, String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    let mut builder = ChartBuilder::on(area);
+    if let Some(caption) = frame.caption {
+        builder.caption(caption, ("sans-serif", 24));
+    }
+    let mut chart = builder
+        .margin(frame.margin)
+        .x_label_area_size(frame.x_label_area)
+        .y_label_area_size(frame.y_label_area)
+        .build_cartesian_2d(x, y)
+        .map_err(e)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(RGBColor(238, 238, 238));
+    if let Some(d) = frame.x_desc {
+        mesh.x_desc(d);
+    }
+    mesh.y_desc(frame.y_desc)
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", frame.desc_size))
+        .draw()
+        .map_err(e)?;
+    Ok(chart)
+}
+
+/// A legend mark for a line series: a 20-pixel stroke in `style`.
+fn line_legend(style: impl Into<ShapeStyle>) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    let style = style.into();
+    move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style)
+}
+
+/// Draws a line through `points` in `style`, labelled `label` in the legend with a
+/// mark in the same style.
+fn draw_line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    style: impl Into<ShapeStyle>,
+    label: impl Into<String>,
+) -> std::result::Result<(), String> {
+    let style = style.into();
+    chart
+        .draw_series(LineSeries::new(points, style))
+        .map_err(|x| x.to_string())?
+        .label(label)
+        .legend(line_legend(style));
+    Ok(())
+}
+
+/// Draws the legend of `chart`'s labelled series at `position`.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    position: SeriesLabelPosition,
+) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(|x| x.to_string())
+}
+
 fn draw_roc<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     roc: &Roc,
@@ -180,46 +265,25 @@ fn draw_roc<DB: DrawingBackend>(
 ) -> std::result::Result<(), String> {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "ROC: AUC = {:.4} ({} positives, {} negatives)",
-                roc.auc(),
-                roc.positives,
-                roc.negatives
-            ),
-            ("sans-serif", 24),
-        )
-        .margin(16)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..1f64, 0f64..1.0001f64)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .light_line_style(RGBColor(238, 238, 238))
-        .x_desc("false positive rate")
-        .y_desc("true positive rate")
-        .label_style(("sans-serif", 16))
-        .axis_desc_style(("sans-serif", 18))
-        .draw()
-        .map_err(e)?;
-    chart
-        .draw_series(LineSeries::new(
-            [(0.0, 0.0), (1.0, 1.0)],
-            RGBColor(170, 170, 170).stroke_width(1),
-        ))
-        .map_err(e)?
-        .label("chance")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(170, 170, 170)));
-    chart
-        .draw_series(LineSeries::new(
-            roc.fpr.iter().copied().zip(roc.tpr.iter().copied()),
-            BLUE.stroke_width(2),
-        ))
-        .map_err(e)?
-        .label("detector")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+    let frame = Frame {
+        caption: Some(format!(
+            "ROC: AUC = {:.4} ({} positives, {} negatives)",
+            roc.auc(),
+            roc.positives(),
+            roc.negatives()
+        )),
+        margin: 16,
+        x_label_area: 50,
+        y_label_area: 60,
+        x_desc: Some("false positive rate"),
+        y_desc: "true positive rate",
+        desc_size: 18,
+    };
+    let mut chart = chart(root, frame, 0f64..1f64, 0f64..1.0001f64)?;
+    let chance = [(0.0, 0.0), (1.0, 1.0)];
+    draw_line(&mut chart, chance, RGBColor(170, 170, 170), "chance")?;
+    let curve = roc.fpr().iter().copied().zip(roc.tpr().iter().copied());
+    draw_line(&mut chart, curve, BLUE.stroke_width(2), "detector")?;
     for (i, m) in marks.iter().enumerate() {
         let c = mark_color(i);
         chart
@@ -235,15 +299,7 @@ fn draw_roc<DB: DrawingBackend>(
             ))
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// Draws a ROC curve with optional marked operating points (knee, Youden, TNR target)
@@ -368,102 +424,60 @@ fn draw_trace<DB: DrawingBackend>(
         } else {
             (lo.min(0.0) - 1.0, hi.max(0.0) + 1.0)
         };
-        let mut chart = ChartBuilder::on(&top)
-            .margin(12)
-            .x_label_area_size(30)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0f64..t_end, lo..hi)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .light_line_style(RGBColor(238, 238, 238))
-            .y_desc("envelope")
-            .label_style(("sans-serif", 16))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()
-            .map_err(e)?;
+        let frame = Frame {
+            caption: None,
+            margin: 12,
+            x_label_area: 30,
+            y_label_area: 70,
+            x_desc: None,
+            y_desc: "envelope",
+            desc_size: 16,
+        };
+        let mut chart = chart(&top, frame, 0f64..t_end, lo..hi)?;
         chart
             .draw_series(LineSeries::new(pts, RGBColor(60, 60, 140).stroke_width(1)))
             .map_err(e)?;
         draw_events(&mut chart, trace, lo, hi)?;
     }
 
-    let mut chart = ChartBuilder::on(&bottom)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0f64..t_end, 0f64..1.02f64)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .light_line_style(RGBColor(238, 238, 238))
-        .x_desc("time (s)")
-        .y_desc("score")
-        .label_style(("sans-serif", 16))
-        .axis_desc_style(("sans-serif", 16))
-        .draw()
-        .map_err(e)?;
+    let frame = Frame {
+        caption: None,
+        margin: 12,
+        x_label_area: 45,
+        y_label_area: 70,
+        x_desc: Some("time (s)"),
+        y_desc: "score",
+        desc_size: 16,
+    };
+    let mut chart = chart(&bottom, frame, 0f64..t_end, 0f64..1.02f64)?;
     let w = trace.window_s;
-    chart
-        .draw_series(LineSeries::new(
-            trace
-                .scores
-                .iter()
-                .enumerate()
-                .map(|(k, &s)| (trace.start_s + (k as f64 + 0.5) * w, f64::from(s))),
-            RGBColor(120, 160, 230).stroke_width(1),
-        ))
-        .map_err(e)?
-        .label("window score (0.01 s)")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RGBColor(120, 160, 230)));
-    chart
-        .draw_series(LineSeries::new(
-            trace.decisions.iter().map(|d| (d.time_s, d.mean)),
-            RGBColor(230, 120, 0).stroke_width(3),
-        ))
-        .map_err(e)?
-        .label("detector mean")
-        .legend(|(x, y)| {
-            PathElement::new([(x, y), (x + 20, y)], RGBColor(230, 120, 0).stroke_width(3))
-        });
-    chart
-        .draw_series(LineSeries::new(
-            [(0.0, trace.threshold), (t_end, trace.threshold)],
-            BLACK.mix(0.6).stroke_width(1),
-        ))
-        .map_err(e)?
-        .label(format!("threshold {:.3}", trace.threshold))
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.6)));
+    let scores = (trace.scores.iter().enumerate())
+        .map(|(k, &s)| (trace.start_s + (k as f64 + 0.5) * w, f64::from(s)));
+    let score_style = RGBColor(120, 160, 230);
+    draw_line(&mut chart, scores, score_style, "window score (0.01 s)")?;
+    let means = trace.decisions.iter().map(|d| (d.time_s, d.mean));
+    let mean_style = RGBColor(230, 120, 0).stroke_width(3);
+    draw_line(&mut chart, means, mean_style, "detector mean")?;
+    let threshold = [(0.0, trace.threshold), (t_end, trace.threshold)];
+    let label = format!("threshold {:.3}", trace.threshold);
+    draw_line(&mut chart, threshold, BLACK.mix(0.6), label)?;
     draw_events(&mut chart, trace, 0.0, 1.02)?;
-    // Legend entries for the event lines.
-    chart
-        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-        .map_err(e)?
-        .label("Stop")
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED.stroke_width(2)));
-    chart
-        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-        .map_err(e)?
-        .label("Clear")
-        .legend(|(x, y)| {
-            PathElement::new([(x, y), (x + 20, y)], RGBColor(0, 150, 0).stroke_width(2))
-        });
+    // Legend entries for the event lines (series without points).
+    let mut entries = vec![
+        ("Stop", RED.stroke_width(2)),
+        ("Clear", RGBColor(0, 150, 0).stroke_width(2)),
+    ];
     if trace.impact_s.is_some() {
+        entries.push(("impact", BLACK.stroke_width(2)));
+    }
+    for (label, style) in entries {
         chart
             .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
             .map_err(e)?
-            .label("impact")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .label(label)
+            .legend(line_legend(style));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }
 
 /// Draws a score trace with the detector's mean, threshold, Stop / Clear events and,

@@ -17,7 +17,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_threshold, Class, DetectError, Result};
+use crate::error::{check_threshold, DetectError, Result};
+use lsw_core::Class;
 
 /// Whether [`Roc::new`] keeps points that lie on a straight segment between their
 /// neighbours (scikit-learn's `drop_intermediate`).
@@ -34,6 +35,8 @@ pub enum Intermediate {
 
 /// A receiver operating characteristic curve.
 ///
+/// Its columns are read through accessors, so they stay parallel and sorted as built.
+///
 /// The columns are parallel; index 0 is the point `(0, 0)` at threshold `+inf`
 /// (serialised as `null`), the last is `(1, 1)` at the lowest score. Thresholds
 /// decrease, `fpr` and `tpr` never decrease.
@@ -41,21 +44,21 @@ pub enum Intermediate {
 pub struct Roc {
     /// Decision thresholds, decreasing; `thresholds[0] = +inf`.
     #[serde(with = "inf_as_null")]
-    pub thresholds: Vec<f64>,
+    thresholds: Vec<f64>,
     /// False positive rate `fp / negatives` at each threshold.
-    pub fpr: Vec<f64>,
+    fpr: Vec<f64>,
     /// True positive rate `tp / positives` at each threshold.
-    pub tpr: Vec<f64>,
+    tpr: Vec<f64>,
     /// False positives (negatives with `score >= threshold`).
-    pub fp: Vec<u64>,
+    fp: Vec<u64>,
     /// True positives (positives with `score >= threshold`).
-    pub tp: Vec<u64>,
+    tp: Vec<u64>,
     /// Number of positive samples.
-    pub positives: u64,
+    positives: u64,
     /// Number of negative samples.
-    pub negatives: u64,
+    negatives: u64,
     /// Whether collinear points were dropped.
-    pub intermediate: Intermediate,
+    intermediate: Intermediate,
 }
 
 /// Checks that `scores` and `labels` pair up, are not empty and the scores are finite.
@@ -70,7 +73,7 @@ fn check_scores(scores: &[f64], labels: &[bool]) -> Result<()> {
     if scores.is_empty() {
         return Err(DetectError::Empty { what: "scores" });
     }
-    crate::error::check_finite_f64(scores)
+    Ok(lsw_core::check_finite_f64("scores", scores)?)
 }
 
 /// Checks a score/label pair of slices for the ROC functions ([`check_scores`], and both
@@ -101,8 +104,8 @@ impl Roc {
     /// ```
     /// use lsw_detect::{Intermediate, Roc};
     /// let roc = Roc::new(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true], Intermediate::Drop)?;
-    /// assert_eq!(roc.fpr, vec![0.0, 0.0, 0.5, 0.5, 1.0]);
-    /// assert_eq!(roc.tpr, vec![0.0, 0.5, 0.5, 1.0, 1.0]);
+    /// assert_eq!(roc.fpr(), [0.0, 0.0, 0.5, 0.5, 1.0]);
+    /// assert_eq!(roc.tpr(), [0.0, 0.5, 0.5, 1.0, 1.0]);
     /// assert_eq!(roc.auc(), 0.75);
     /// # Ok::<(), lsw_detect::DetectError>(())
     /// ```
@@ -195,6 +198,46 @@ impl Roc {
             negatives,
             intermediate,
         })
+    }
+
+    /// Decision thresholds, decreasing; `thresholds()[0] = +inf`.
+    pub fn thresholds(&self) -> &[f64] {
+        &self.thresholds
+    }
+
+    /// False positive rate `fp / negatives` at each threshold (never decreasing).
+    pub fn fpr(&self) -> &[f64] {
+        &self.fpr
+    }
+
+    /// True positive rate `tp / positives` at each threshold (never decreasing).
+    pub fn tpr(&self) -> &[f64] {
+        &self.tpr
+    }
+
+    /// False positives (negatives with `score >= threshold`) at each threshold.
+    pub fn fp(&self) -> &[u64] {
+        &self.fp
+    }
+
+    /// True positives (positives with `score >= threshold`) at each threshold.
+    pub fn tp(&self) -> &[u64] {
+        &self.tp
+    }
+
+    /// Number of positive samples.
+    pub fn positives(&self) -> u64 {
+        self.positives
+    }
+
+    /// Number of negative samples.
+    pub fn negatives(&self) -> u64 {
+        self.negatives
+    }
+
+    /// Whether collinear points were dropped.
+    pub fn intermediate(&self) -> Intermediate {
+        self.intermediate
     }
 
     /// Number of points.

@@ -72,10 +72,10 @@ impl Roc {
     fn choice(&self, method: ThresholdMethod, k: usize, criterion: f64) -> ThresholdChoice {
         ThresholdChoice {
             method,
-            threshold: self.thresholds[k],
+            threshold: self.thresholds()[k],
             index: k,
-            tpr: self.tpr[k],
-            fpr: self.fpr[k],
+            tpr: self.tpr()[k],
+            fpr: self.fpr()[k],
             tnr: self.tnr(k),
             criterion,
             confusion: self.confusion(k),
@@ -84,7 +84,7 @@ impl Roc {
 
     /// Indices of the points with a finite threshold.
     fn finite_points(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.len()).filter(|&k| self.thresholds[k].is_finite())
+        (0..self.len()).filter(|&k| self.thresholds()[k].is_finite())
     }
 
     /// The knee: the point closest to `(0, 1)` (see the module docs).
@@ -95,7 +95,7 @@ impl Roc {
     pub fn knee(&self) -> Result<ThresholdChoice> {
         let mut best: Option<(usize, f64)> = None;
         for k in self.finite_points() {
-            let d = self.fpr[k].hypot(1.0 - self.tpr[k]);
+            let d = self.fpr()[k].hypot(1.0 - self.tpr()[k]);
             if best.is_none_or(|(_, b)| d < b) {
                 best = Some((k, d));
             }
@@ -113,7 +113,7 @@ impl Roc {
     pub fn youden(&self) -> Result<ThresholdChoice> {
         let mut best: Option<(usize, f64)> = None;
         for k in self.finite_points() {
-            let j = self.tpr[k] - self.fpr[k];
+            let j = self.tpr()[k] - self.fpr()[k];
             if best.is_none_or(|(_, b)| j > b) {
                 best = Some((k, j));
             }

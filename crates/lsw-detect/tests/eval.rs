@@ -5,10 +5,12 @@
 
 use lsw_detect::{
     datapoints, evaluate, negative_windows, positive_window, required_detection_distance,
-    run_mean_detector, speed_limit, window_mean, ArmMotion, DetectError, DetectorConfig,
-    EvalConfig, SpeedLimitConfig, Split, Trial, TrialScores, PAPER_DETECTION_DISTANCE_M,
-    PAPER_RESPONSE_TIME_S, PAPER_WORST_DETECTION_DISTANCE_M,
+    run_mean_detector, speed_limit, window_mean, DetectError, DetectorConfig, EvalConfig,
+    SpeedLimitConfig, Split, Trial, TrialScores, PAPER_DETECTION_DISTANCE_M, PAPER_RESPONSE_TIME_S,
+    PAPER_WORST_DETECTION_DISTANCE_M,
 };
+
+use lsw_core::ArmMotion;
 
 fn trial(
     id: &str,
@@ -26,7 +28,7 @@ fn trial(
             day,
             duration_s: scores.len() as f64 * 0.01,
             impact_time_s: impact,
-            arm_motion: ArmMotion::Moving,
+            arm_motion: ArmMotion::Trajectory,
         },
         start_s: 0.0,
         scores,
@@ -247,7 +249,7 @@ fn evaluate_counts_rates_lead_times_and_false_stops() {
     assert!((r.trials[2].first_stop_s.unwrap() - 3.3).abs() < 1e-12);
 
     // ROC over the 51 datapoints; the threshold choices come from the same scores.
-    assert_eq!((r.roc.positives, r.roc.negatives), (2, 49));
+    assert_eq!((r.roc.positives(), r.roc.negatives()), (2, 49));
     let points = datapoints(&data, &cfg).unwrap();
     let s: Vec<f64> = points.iter().map(|p| p.score).collect();
     let l: Vec<bool> = points.iter().map(|p| p.positive).collect();
@@ -308,14 +310,14 @@ fn evaluate_rejects_bad_input() {
     assert!(matches!(
         evaluate(&data[..2], &cfg),
         Err(DetectError::MissingClass {
-            class: lsw_detect::Class::Negative,
+            class: lsw_core::Class::Negative,
             ..
         })
     ));
     assert!(matches!(
         evaluate(&data[2..], &cfg),
         Err(DetectError::MissingClass {
-            class: lsw_detect::Class::Positive,
+            class: lsw_core::Class::Positive,
             ..
         })
     ));

@@ -1,6 +1,5 @@
 //! The plots render to PNG and SVG headlessly, with the bundled font.
 
-#![cfg(feature = "plots")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;

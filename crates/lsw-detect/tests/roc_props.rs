@@ -43,13 +43,13 @@ proptest! {
     fn roc_is_monotone_and_spans_the_unit_square((s, l) in case()) {
         for mode in [Intermediate::Keep, Intermediate::Drop] {
             let roc = Roc::new(&s, &l, mode).unwrap();
-            prop_assert_eq!(roc.thresholds[0], f64::INFINITY);
-            prop_assert_eq!((roc.fpr[0], roc.tpr[0]), (0.0, 0.0));
-            prop_assert_eq!((roc.fpr[roc.len() - 1], roc.tpr[roc.len() - 1]), (1.0, 1.0));
+            prop_assert_eq!(roc.thresholds()[0], f64::INFINITY);
+            prop_assert_eq!((roc.fpr()[0], roc.tpr()[0]), (0.0, 0.0));
+            prop_assert_eq!((roc.fpr()[roc.len() - 1], roc.tpr()[roc.len() - 1]), (1.0, 1.0));
             for k in 1..roc.len() {
-                prop_assert!(roc.thresholds[k] < roc.thresholds[k - 1]);
-                prop_assert!(roc.fpr[k] >= roc.fpr[k - 1]);
-                prop_assert!(roc.tpr[k] >= roc.tpr[k - 1]);
+                prop_assert!(roc.thresholds()[k] < roc.thresholds()[k - 1]);
+                prop_assert!(roc.fpr()[k] >= roc.fpr()[k - 1]);
+                prop_assert!(roc.tpr()[k] >= roc.tpr()[k - 1]);
             }
             let auc = roc.auc();
             prop_assert!((0.0..=1.0).contains(&auc));
@@ -66,8 +66,8 @@ proptest! {
         // Dropped points are a subset of the kept ones, same ends.
         prop_assert!(drop.len() <= keep.len());
         for k in 0..drop.len() {
-            let j = keep.thresholds.iter().position(|&t| t == drop.thresholds[k]).unwrap();
-            prop_assert_eq!((keep.fp[j], keep.tp[j]), (drop.fp[k], drop.tp[k]));
+            let j = keep.thresholds().iter().position(|&t| t == drop.thresholds()[k]).unwrap();
+            prop_assert_eq!((keep.fp()[j], keep.tp()[j]), (drop.fp()[k], drop.tp()[k]));
         }
     }
 
@@ -75,7 +75,7 @@ proptest! {
     fn points_are_the_confusion_counts_at_their_thresholds((s, l) in case()) {
         let roc = Roc::new(&s, &l, Intermediate::Keep).unwrap();
         for k in 1..roc.len() {
-            let t = roc.thresholds[k];
+            let t = roc.thresholds()[k];
             let c = Confusion::at_threshold(&s, &l, t).unwrap();
             prop_assert_eq!(c, roc.confusion(k));
         }
@@ -83,7 +83,7 @@ proptest! {
         let mut distinct = s.clone();
         distinct.sort_by(|a, b| b.total_cmp(a));
         distinct.dedup();
-        prop_assert_eq!(&roc.thresholds[1..], &distinct[..]);
+        prop_assert_eq!(&roc.thresholds()[1..], &distinct[..]);
     }
 
     #[test]
@@ -154,14 +154,14 @@ fn bad_input_is_a_typed_error() {
     assert!(matches!(
         Roc::new(&[0.1, 0.2], &[true, true], Intermediate::Drop),
         Err(DetectError::MissingClass {
-            class: lsw_detect::Class::Negative,
+            class: lsw_core::Class::Negative,
             ..
         })
     ));
     assert!(matches!(
         Roc::new(&[0.1, 0.2], &[false, false], Intermediate::Drop),
         Err(DetectError::MissingClass {
-            class: lsw_detect::Class::Positive,
+            class: lsw_core::Class::Positive,
             ..
         })
     ));

@@ -61,11 +61,11 @@ fn compare(name: &str, ours: &Roc, theirs: &Curve) -> f64 {
     let mut worst = 0.0f64;
     for k in 0..ours.len() {
         worst = worst
-            .max((ours.fpr[k] - theirs.fpr[k]).abs())
-            .max((ours.tpr[k] - theirs.tpr[k]).abs());
+            .max((ours.fpr()[k] - theirs.fpr[k]).abs())
+            .max((ours.tpr()[k] - theirs.tpr[k]).abs());
         match theirs.thresholds[k] {
-            None => assert_eq!(ours.thresholds[k], f64::INFINITY, "{name}: point {k}"),
-            Some(t) => worst = worst.max((ours.thresholds[k] - t).abs()),
+            None => assert_eq!(ours.thresholds()[k], f64::INFINITY, "{name}: point {k}"),
+            Some(t) => worst = worst.max((ours.thresholds()[k] - t).abs()),
         }
     }
     worst

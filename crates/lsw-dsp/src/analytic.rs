@@ -36,7 +36,8 @@ use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, check_len, DspError, Result};
+use crate::error::{DspError, Result};
+use lsw_core::{check_finite, check_len};
 
 /// Default half length `M` of the streaming FIR Hilbert transformer (latency in samples).
 pub const DEFAULT_HILBERT_HALF_LEN: usize = 32;
@@ -143,7 +144,7 @@ impl BlockAnalytic {
     pub fn process_block(&mut self, input: &[f32], output: &mut [Complex32]) -> Result<()> {
         check_len("input", self.len, input.len())?;
         check_len("output", self.len, output.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         self.transform(input, output)
     }
 
@@ -182,7 +183,7 @@ impl BlockAnalytic {
     /// or infinite input (state untouched).
     pub fn process(&mut self, input: &[f32], output: &mut [Complex32]) -> Result<()> {
         check_len("output", input.len(), output.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         for (x, o) in input.iter().zip(output.iter_mut()) {
             self.pending[self.pos] = *x;
             if self.pos + 1 == self.len {
@@ -221,7 +222,7 @@ impl BlockAnalytic {
 /// infinite input.
 pub fn hilbert_blocks(signal: &[f32], len: usize) -> Result<Vec<Complex32>> {
     let mut full = BlockAnalytic::new(len)?;
-    check_finite(signal)?;
+    check_finite("signal", signal)?;
     let mut out = vec![Complex32::default(); signal.len()];
     let mut chunks = signal.chunks_exact(len);
     let mut outs = out.chunks_exact_mut(len);
@@ -393,7 +394,7 @@ impl StreamingAnalytic {
     /// or infinite input (state untouched).
     pub fn process(&mut self, input: &[f32], output: &mut [Complex32]) -> Result<()> {
         check_len("output", input.len(), output.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         let m = self.config.half_len;
         let w = 2 * m + 1;
         let padded = self.dense.len();

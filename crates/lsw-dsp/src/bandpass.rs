@@ -41,8 +41,9 @@
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, check_len, DspError, Result};
-use crate::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE};
+use crate::error::{DspError, Result};
+use lsw_core::{check_finite, check_len};
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
 
 /// Default band-pass bandwidth, 2 kHz (18–20 kHz around the 19 kHz carrier).
 pub const DEFAULT_BANDWIDTH_HZ: f64 = 2_000.0;
@@ -72,7 +73,7 @@ pub struct BandpassConfig {
 impl Default for BandpassConfig {
     fn default() -> Self {
         Self {
-            sample_rate: PAPER_SAMPLE_RATE,
+            sample_rate: f64::from(PAPER_SAMPLE_RATE_HZ),
             center_hz: PAPER_CARRIER_HZ,
             bandwidth_hz: DEFAULT_BANDWIDTH_HZ,
             order: DEFAULT_ORDER,
@@ -208,7 +209,7 @@ impl Bandpass {
     /// input holds a NaN or infinity (the state is then left untouched).
     pub fn process(&mut self, input: &[f32], output: &mut [f32]) -> Result<()> {
         check_len("output", input.len(), output.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         for (x, y) in input.iter().zip(output.iter_mut()) {
             *y = self.tick(f64::from(*x)) as f32;
         }
@@ -221,7 +222,7 @@ impl Bandpass {
     /// [`DspError::NonFinite`] if the input holds a NaN or infinity (buffer and state are
     /// then left untouched).
     pub fn process_in_place(&mut self, buf: &mut [f32]) -> Result<()> {
-        check_finite(buf)?;
+        check_finite("buf", buf)?;
         for v in buf.iter_mut() {
             *v = self.tick(f64::from(*v)) as f32;
         }
@@ -301,7 +302,7 @@ impl Bandpass {
     /// [`DspError::NonFinite`] for NaN or infinite input, [`DspError::TooShort`] if the
     /// signal is not longer than the padding.
     pub fn filtfilt(&self, input: &[f32]) -> Result<Vec<f32>> {
-        check_finite(input)?;
+        check_finite("input", input)?;
         let pad = self.filtfilt_padlen();
         if input.len() <= pad {
             return Err(DspError::TooShort {

@@ -408,8 +408,8 @@ impl StreamingCusum {
         gn: &mut [f64],
         alarms: &mut Vec<CusumAlarm>,
     ) -> Result<usize> {
-        crate::error::check_len("gp", input.len(), gp.len())?;
-        crate::error::check_len("gn", input.len(), gn.len())?;
+        lsw_core::check_len("gp", input.len(), gp.len())?;
+        lsw_core::check_len("gn", input.len(), gn.len())?;
         check_block(input)?;
         let before = alarms.len();
         for ((v, p), n) in input.iter().zip(gp.iter_mut()).zip(gn.iter_mut()) {

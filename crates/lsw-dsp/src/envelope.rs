@@ -23,9 +23,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::analytic::PhaseUnwrapper;
 use crate::bandpass::{BandpassConfig, DEFAULT_BANDWIDTH_HZ, DEFAULT_ORDER};
-use crate::error::{check_finite, check_len, DspError, Result};
+use crate::error::{DspError, Result};
 use crate::frontend::{FrontEnd, FrontEndConfig};
-use crate::{PAPER_BLOCK_LEN, PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE};
+use crate::PAPER_BLOCK_LEN;
+use lsw_core::{check_finite, check_len};
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
 
 /// `|z|` through `f64` (no overflow for any finite `f32` parts, fast `sqrt`).
 #[inline]
@@ -81,7 +83,7 @@ pub struct EnvelopeConfig {
 impl Default for EnvelopeConfig {
     fn default() -> Self {
         Self {
-            sample_rate: PAPER_SAMPLE_RATE,
+            sample_rate: f64::from(PAPER_SAMPLE_RATE_HZ),
             carrier_hz: PAPER_CARRIER_HZ,
             bandwidth_hz: DEFAULT_BANDWIDTH_HZ,
             order: DEFAULT_ORDER,
@@ -222,7 +224,7 @@ impl EnvelopeExtractor {
     ) -> Result<()> {
         check_len("envelope", input.len(), envelope.len())?;
         check_len("phase", input.len(), phase.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         let latency = self.latency_samples() as u64;
         for ((x, e), p) in input
             .chunks(CHUNK)
@@ -338,7 +340,7 @@ impl Decimator {
     /// NaN or infinite input (state untouched).
     pub fn process(&mut self, input: &[f32], output: &mut [f32]) -> Result<()> {
         check_len("output", self.output_len(input.len()), output.len())?;
-        check_finite(input)?;
+        check_finite("input", input)?;
         let mut j = 0;
         for x in input {
             self.sum += f64::from(*x);

@@ -1,5 +1,6 @@
 //! The error type of every fallible operation in this crate.
 
+use lsw_core::{ErrorKind, ParamError};
 use thiserror::Error;
 
 /// Everything that can go wrong in `lsw-dsp`.
@@ -54,40 +55,43 @@ pub type Result<T, E = DspError> = std::result::Result<T, E>;
 impl DspError {
     /// Shorthand for [`DspError::InvalidParameter`].
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        DspError::InvalidParameter {
-            name,
-            value,
-            reason: reason.into(),
+        ParamError::invalid(name, value, reason).into()
+    }
+
+    /// What kind of failure this is: always [`ErrorKind::InvalidInput`], since every
+    /// error of this crate is a bad parameter or a bad buffer.
+    pub fn kind(&self) -> ErrorKind {
+        ErrorKind::InvalidInput
+    }
+}
+
+impl From<ParamError> for DspError {
+    fn from(e: ParamError) -> Self {
+        match e {
+            ParamError::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => DspError::InvalidParameter {
+                name,
+                value,
+                reason,
+            },
+            ParamError::LengthMismatch {
+                name,
+                expected,
+                got,
+            } => DspError::LengthMismatch {
+                name,
+                expected,
+                got,
+            },
+            // the checks of this crate run on f32 samples, so the value is an f32's
+            ParamError::NonFinite { index, value, .. } => DspError::NonFinite {
+                index,
+                value: value as f32,
+            },
+            ParamError::TooShort { needed, got } => DspError::TooShort { needed, got },
         }
-    }
-}
-
-/// Returns an error naming the first non-finite sample of `x`, if any.
-///
-/// # Errors
-/// [`DspError::NonFinite`] with the index and value of the first NaN or infinity.
-pub fn check_finite(x: &[f32]) -> Result<()> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(DspError::NonFinite {
-            index,
-            value: x[index],
-        }),
-        None => Ok(()),
-    }
-}
-
-/// Returns an error unless `got == expected`.
-///
-/// # Errors
-/// [`DspError::LengthMismatch`] naming the buffer.
-pub fn check_len(name: &'static str, expected: usize, got: usize) -> Result<()> {
-    if expected == got {
-        Ok(())
-    } else {
-        Err(DspError::LengthMismatch {
-            name,
-            expected,
-            got,
-        })
     }
 }

@@ -49,8 +49,9 @@ use serde::{Deserialize, Serialize};
 use crate::analytic::{BlockAnalytic, StreamingAnalytic, StreamingAnalyticConfig};
 use crate::bandpass::{Bandpass, BandpassConfig, DEFAULT_BANDWIDTH_HZ, DEFAULT_ORDER};
 use crate::envelope::AnalyticMode;
-use crate::error::{check_finite, DspError, Result};
-use crate::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE};
+use crate::error::{DspError, Result};
+use lsw_core::check_finite;
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
 
 /// Default warm-up dropped at the start of a stream, seconds (20 ms).
 pub const DEFAULT_WARMUP_S: f64 = 0.02;
@@ -88,7 +89,7 @@ pub struct FrontEndConfig {
 impl Default for FrontEndConfig {
     fn default() -> Self {
         Self {
-            sample_rate: PAPER_SAMPLE_RATE,
+            sample_rate: f64::from(PAPER_SAMPLE_RATE_HZ),
             carrier_hz: PAPER_CARRIER_HZ,
             bandpass: true,
             bandwidth_hz: DEFAULT_BANDWIDTH_HZ,
@@ -288,7 +289,7 @@ impl FrontEnd {
                 got: output.len(),
             });
         }
-        check_finite(input)?;
+        check_finite("input", input)?;
         let mut written = 0;
         for x in input.chunks(CHUNK) {
             let n = x.len();

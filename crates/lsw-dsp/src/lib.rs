@@ -9,6 +9,22 @@
 //! sweep + noise ─► spectra ─► carrier selection
 //! ```
 //!
+//! The front end turns the recorder's samples into the carrier's analytic signal:
+//!
+//! ```
+//! use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
+//! use lsw_dsp::Complex32;
+//! // 0.1 s of the paper's 19 kHz carrier at half scale, sampled at 96 kHz
+//! let x: Vec<f32> = (0..9600)
+//!     .map(|n| 0.5 * (std::f32::consts::TAU * 19_000.0 * n as f32 / 96_000.0).cos())
+//!     .collect();
+//! let mut fe = FrontEnd::new(&FrontEndConfig::default())?;
+//! let mut z = vec![Complex32::default(); x.len()];
+//! let k = fe.process(&x, &mut z)?; // k outputs, after the warm-up and latency
+//! assert!((z[k - 1].norm() - 0.5).abs() < 5e-3); // the envelope is the amplitude
+//! # Ok::<(), lsw_dsp::DspError>(())
+//! ```
+//!
 //! Conventions shared by every processor:
 //! - built from a validated config (`new(&config) -> Result<Self>`); bad parameters
 //!   are a [`DspError`] at construction, never a panic later;
@@ -25,17 +41,15 @@ pub mod analytic;
 pub mod bandpass;
 pub mod cusum;
 pub mod envelope;
-pub mod error;
+mod error;
 pub mod frontend;
+#[cfg(feature = "analysis")]
 pub mod scalogram;
+#[cfg(feature = "analysis")]
 pub mod spectra;
 
 pub use error::{DspError, Result};
 pub use num_complex::Complex32;
 
-/// The paper's sample rate, 96 kHz.
-pub const PAPER_SAMPLE_RATE: f64 = 96_000.0;
-/// The paper's carrier on the robot arm, 19 kHz (20 kHz on the aluminium pipe).
-pub const PAPER_CARRIER_HZ: f64 = 19_000.0;
 /// The paper's analytic-signal block length, 300 samples.
 pub const PAPER_BLOCK_LEN: usize = 300;

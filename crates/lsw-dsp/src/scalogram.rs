@@ -100,7 +100,8 @@ use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, check_len, DspError, Result};
+use crate::error::{DspError, Result};
+use lsw_core::{check_finite, check_len};
 
 /// Default bandwidth `B` (pywt's `cmor1.5-1.0`).
 pub const DEFAULT_BANDWIDTH: f64 = 1.5;
@@ -626,7 +627,7 @@ impl Scalogram {
         check_len("x", self.n_samples, x.len())?;
         check_len("out", self.rows.len() * self.n_samples, out.data.len())?;
         check_len("out.cols", self.n_samples, out.cols)?;
-        check_finite(x)?;
+        check_finite("x", x)?;
         let m = self.fft_len;
         for (d, &s) in self.input.iter_mut().zip(x) {
             *d = f64::from(s);

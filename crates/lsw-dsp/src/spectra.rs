@@ -44,7 +44,8 @@ use num_complex::Complex;
 use realfft::{RealFftPlanner, RealToComplex};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, check_len, DspError, Result};
+use crate::error::{DspError, Result};
+use lsw_core::{check_finite, check_len};
 
 /// Default segment length, 4096 samples (23.4 Hz bins at 96 kHz). scipy's default is
 /// 256; the longer segment resolves the carrier band finely.
@@ -70,7 +71,7 @@ pub struct WelchConfig {
 impl Default for WelchConfig {
     fn default() -> Self {
         Self {
-            sample_rate: crate::PAPER_SAMPLE_RATE,
+            sample_rate: f64::from(lsw_core::PAPER_SAMPLE_RATE_HZ),
             segment_len: DEFAULT_SEGMENT_LEN,
             overlap: DEFAULT_SEGMENT_LEN / 2,
         }
@@ -306,7 +307,7 @@ impl Welch {
     /// [`DspError::TooShort`] when `x` is shorter than one segment;
     /// [`DspError::NonFinite`] for NaN or infinite input.
     pub fn psd(&mut self, x: &[f32]) -> Result<Spectrum> {
-        check_finite(x)?;
+        check_finite("x", x)?;
         let segments = self.n_segments(x.len())?;
         let step = self.config.segment_len - self.config.overlap;
         let mut acc = vec![0.0f64; self.config.n_bins()];
@@ -341,8 +342,8 @@ impl Welch {
     /// [`DspError::TooShort`] and [`DspError::NonFinite`] as for [`psd`](Self::psd).
     pub fn cross(&mut self, x: &[f32], y: &[f32]) -> Result<(Spectrum, Spectrum, CrossSpectrum)> {
         check_len("y", x.len(), y.len())?;
-        check_finite(x)?;
-        check_finite(y)?;
+        check_finite("x", x)?;
+        check_finite("y", y)?;
         let segments = self.n_segments(x.len())?;
         let step = self.config.segment_len - self.config.overlap;
         let bins = self.config.n_bins();

@@ -1,44 +1,11 @@
-//! The dataset format: a folder with `manifest.json` and one mono WAV per recording
-//! (96 kHz in the paper's rig), plus optional obstacle tracks as CSV.
-//!
-//! ```text
-//! data/
-//!   manifest.json          {"recordings": [ {...RecordingMeta...}, ... ]}
-//!   approach_0001.wav      mono, any of 16/24/32-bit int or 32-bit float
-//!   approach_0001_track.csv  time_s,distance_m
-//! ```
-//!
-//! Paths in the manifest are relative to the folder. [`Dataset::open`] checks
-//! everything up front (files present, WAV headers match the manifest and the files'
-//! sizes, float samples finite, impact times and tracks inside the files, unique ids
-//! and files, well-formed tracks), so later loads only fail on I/O.
-//! [`DatasetWriter`] writes a dataset (the simulator uses it). The format is
-//! documented for users in `docs/dataset-format.md`.
-//!
-//! # The manifest is written last
-//!
-//! A folder is a dataset exactly when it holds `manifest.json`, and a manifest is
-//! only ever in place next to the complete set of files it names:
-//! [`DatasetWriter`] removes an existing manifest (durably) before it writes the
-//! first file into a folder, and writes the new one last, atomically (a temporary
-//! sibling, `fsync`, rename, `fsync` of the folder). A write interrupted at any point
-//! (killed, power lost) therefore leaves either the old complete dataset (nothing
-//! was written yet) or a folder without a manifest, which [`Dataset::open`] refuses
-//! with "not a dataset, or writing it was interrupted"; never WAVs of two writes
-//! under one manifest.
-//!
-//! # Limits
-//!
-//! Inputs are refused before anything is allocated from them when they exceed
-//! [`MAX_MANIFEST_BYTES`], [`MAX_RECORDINGS`] or [`MAX_TRACK_BYTES`]; WAV headers are
-//! checked against the files' sizes (see [`crate::wav`]).
-
+//! See [`Dataset`]: its documentation is this module's.
 use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::fs::File;
 use std::io::{Read, Write as _};
 use std::path::{Component, Path, PathBuf};
 
+use lsw_core::ArmMotion;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HwError, Result};
@@ -61,18 +28,6 @@ pub const MAX_TRACK_BYTES: u64 = 256 << 20;
 /// What [`Dataset::open`] says about a folder without a manifest.
 const NO_MANIFEST: &str =
     "not found: the folder is not a dataset, or writing it was interrupted (the manifest is written last)";
-
-/// How the arm moved during a recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ArmMotion {
-    /// The arm stood still.
-    Still,
-    /// The arm followed a planned trajectory.
-    Trajectory,
-    /// The arm moved randomly.
-    Random,
-}
 
 /// One recording's metadata: one entry of `manifest.json`.
 ///
@@ -461,6 +416,41 @@ fn parse_track(path: &Path, text: &str) -> Result<Vec<TrackPoint>> {
     Ok(out)
 }
 
+/// The dataset format: a folder with `manifest.json` and one mono WAV per recording
+/// (96 kHz in the paper's rig), plus optional obstacle tracks as CSV.
+///
+/// ```text
+/// data/
+///   manifest.json          {"recordings": [ {...RecordingMeta...}, ... ]}
+///   approach_0001.wav      mono, any of 16/24/32-bit int or 32-bit float
+///   approach_0001_track.csv  time_s,distance_m
+/// ```
+///
+/// Paths in the manifest are relative to the folder. [`Dataset::open`] checks
+/// everything up front (files present, WAV headers match the manifest and the files'
+/// sizes, float samples finite, impact times and tracks inside the files, unique ids
+/// and files, well-formed tracks), so later loads only fail on I/O.
+/// [`DatasetWriter`] writes a dataset (the simulator uses it). The format is
+/// documented for users in `docs/dataset-format.md`.
+///
+/// # The manifest is written last
+///
+/// A folder is a dataset exactly when it holds `manifest.json`, and a manifest is
+/// only ever in place next to the complete set of files it names:
+/// [`DatasetWriter`] removes an existing manifest (durably) before it writes the
+/// first file into a folder, and writes the new one last, atomically (a temporary
+/// sibling, `fsync`, rename, `fsync` of the folder). A write interrupted at any point
+/// (killed, power lost) therefore leaves either the old complete dataset (nothing
+/// was written yet) or a folder without a manifest, which [`Dataset::open`] refuses
+/// with "not a dataset, or writing it was interrupted"; never WAVs of two writes
+/// under one manifest.
+///
+/// # Limits
+///
+/// Inputs are refused before anything is allocated from them when they exceed
+/// [`MAX_MANIFEST_BYTES`], [`MAX_RECORDINGS`] or [`MAX_TRACK_BYTES`]; WAV headers are
+/// checked against the files' sizes (see [`crate::wav`]).
+///
 /// A validated dataset folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
@@ -771,7 +761,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Writes a dataset: WAVs (32-bit float), track CSVs and, in
 /// [`finish`](DatasetWriter::finish), `manifest.json`.
 ///
-/// Interruption-safe (see the [module docs](self)): before the first file is
+/// Interruption-safe: before the first file is
 /// written into the folder, a manifest already there is removed (and the removal
 /// synced to disk), so from then on the folder is no dataset until `finish` writes
 /// the new manifest, last and atomically. A writer dropped (or a process killed)
@@ -783,7 +773,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// `fsync` per file written, and one per folder at `finish`.
 ///
 /// ```
-/// use lsw_hw::{ArmMotion, DatasetWriter, RecordingMeta, TrackPoint};
+/// use lsw_core::ArmMotion;
+/// use lsw_hw::{DatasetWriter, RecordingMeta, TrackPoint};
 /// # let dir = std::env::temp_dir().join("lsw-hw-doc-dataset");
 /// let mut w = DatasetWriter::create(&dir)?;
 /// let mut meta = RecordingMeta::new("approach-1", 96_000, 19_000.0, "lab-static", 1, ArmMotion::Still);
@@ -917,7 +908,7 @@ impl DatasetWriter {
                 "is set but no track was given",
             ));
         }
-        crate::error::check_finite(samples)?;
+        lsw_core::check_finite("samples", samples)?;
         let duration = samples.len() as f64 / f64::from(meta.sample_rate);
         if let Some(t) = meta.impact_time_s {
             if t > duration {

@@ -6,13 +6,14 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, ErrorKind};
+use crate::error::Error;
 use crate::generator::Generator;
 use crate::traits::{BlockInfo, BlockSink, Exciter, Recorder};
+use lsw_core::ErrorKind;
 
 /// An error of a driver that connects a source to a sink.
 ///
-/// As every error of this crate (see [`crate::error`]), the message is complete on
+/// As every error of this crate (see [`HwError`](crate::HwError)), the message is complete on
 /// its own: [`Source`](DriverError::Source) and [`Sink`](DriverError::Sink) include
 /// the wrapped error's text and return no `source()`, so a chain printer shows the
 /// cause once. Match on the variant to get at the wrapped error.

@@ -1,86 +1,28 @@
-//! Errors: the generic [`Error`] trait with its [`ErrorKind`], and the concrete [`HwError`].
-//!
-//! The design follows embedded-hal: every hardware trait names its error through
-//! [`ErrorType`], and every error type implements [`Error`], whose [`Error::kind`] maps
-//! the device-specific error onto a small, stable set of [`ErrorKind`]s. Generic code
-//! (a watchdog, a recording loop) reacts to the kind only: [`ErrorKind::is_retryable`]
-//! says whether calling the same method again can succeed.
-//!
-//! # Messages and causes
-//!
-//! Every message is complete on its own: a variant that wraps another error (an
-//! I/O error, hound's, serde_json's) includes that error's text in its own message
-//! and does **not** also return it from [`std::error::Error::source`], so a printer
-//! that walks the `source()` chain (anyhow's `{:#}`, `eyre`) shows each cause once.
-//! The wrapped error stays available as the variant's `cause` field.
-
+//! See [`Error`]: its documentation is this module's.
 use std::convert::Infallible;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use lsw_core::ErrorKind;
+use lsw_core::ParamError;
 use thiserror::Error as ThisError;
 
-/// What kind of failure an [`Error`] is, independent of the device that raised it.
+/// Errors: the generic [`Error`] trait with its [`ErrorKind`], and the concrete [`HwError`].
 ///
-/// The set is `#[non_exhaustive]`: match with a wildcard arm that treats unknown kinds
-/// as fatal, or ask [`ErrorKind::is_retryable`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[non_exhaustive]
-pub enum ErrorKind {
-    /// The consumer was too slow: the device produced samples that could not be stored
-    /// (ring buffer full) and were lost. **Retryable**: the stream goes on; the next
-    /// [`BlockInfo::dropped`](crate::BlockInfo::dropped) counts the loss.
-    Overrun,
-    /// The device itself skipped samples (an xrun in the driver, a USB hiccup).
-    /// **Retryable**, like [`ErrorKind::Overrun`].
-    Dropout,
-    /// The device went away (unplugged, stream closed by the backend). **Not
-    /// retryable**: the object must be rebuilt, and a robot should stop.
-    Disconnected,
-    /// No data arrived within the allowed time. **Retryable**; a watchdog should count
-    /// consecutive timeouts and stop the robot when they exceed its budget.
-    Timeout,
-    /// The caller passed something invalid (wrong length, non-finite sample, bad
-    /// parameter, malformed file). **Not retryable** with the same input.
-    InvalidInput,
-    /// An operating-system I/O error (file missing, disk full). **Not retryable** in
-    /// general.
-    Io,
-    /// The device or file cannot do what was asked (sample format, rate, channel count).
-    /// **Not retryable**.
-    Unsupported,
-    /// Anything else. **Not retryable**.
-    Other,
-}
-
-impl ErrorKind {
-    /// Whether calling the same operation again may succeed: true for
-    /// [`Overrun`](ErrorKind::Overrun), [`Dropout`](ErrorKind::Dropout) and
-    /// [`Timeout`](ErrorKind::Timeout); false for everything else.
-    pub fn is_retryable(self) -> bool {
-        matches!(
-            self,
-            ErrorKind::Overrun | ErrorKind::Dropout | ErrorKind::Timeout
-        )
-    }
-}
-
-impl std::fmt::Display for ErrorKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = match self {
-            ErrorKind::Overrun => "overrun",
-            ErrorKind::Dropout => "dropout",
-            ErrorKind::Disconnected => "disconnected",
-            ErrorKind::Timeout => "timeout",
-            ErrorKind::InvalidInput => "invalid input",
-            ErrorKind::Io => "i/o",
-            ErrorKind::Unsupported => "unsupported",
-            ErrorKind::Other => "other",
-        };
-        f.write_str(s)
-    }
-}
-
+/// The design follows embedded-hal: every hardware trait names its error through
+/// [`ErrorType`], and every error type implements [`Error`], whose [`Error::kind`] maps
+/// the device-specific error onto a small, stable set of [`ErrorKind`]s. Generic code
+/// (a watchdog, a recording loop) reacts to the kind only: [`ErrorKind::is_retryable`]
+/// says whether calling the same method again can succeed.
+///
+/// # Messages and causes
+///
+/// Every message is complete on its own: a variant that wraps another error (an
+/// I/O error, hound's, serde_json's) includes that error's text in its own message
+/// and does **not** also return it from [`std::error::Error::source`], so a printer
+/// that walks the `source()` chain (anyhow's `{:#}`, `eyre`) shows each cause once.
+/// The wrapped error stays available as the variant's `cause` field.
+///
 /// An error of a hardware trait, classified by [`kind`](Error::kind).
 pub trait Error: std::error::Error {
     /// The generic kind of this error.
@@ -382,17 +324,49 @@ impl Error for HwError {
     }
 }
 
+impl From<ParamError> for HwError {
+    fn from(e: ParamError) -> Self {
+        match e {
+            ParamError::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => HwError::InvalidParameter {
+                name,
+                value,
+                reason,
+            },
+            ParamError::LengthMismatch {
+                name,
+                expected,
+                got,
+            } => HwError::LengthMismatch {
+                name,
+                expected,
+                got,
+            },
+            // the checks of this crate run on f32 samples in memory
+            ParamError::NonFinite { index, value, .. } => HwError::NonFinite {
+                index,
+                value: value as f32,
+                path: None,
+            },
+            ParamError::TooShort { needed, got } => HwError::LengthMismatch {
+                name: "input",
+                expected: needed,
+                got,
+            },
+        }
+    }
+}
+
 /// `Result` with [`HwError`].
 pub type Result<T, E = HwError> = std::result::Result<T, E>;
 
 impl HwError {
     /// Shorthand for [`HwError::InvalidParameter`].
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        HwError::InvalidParameter {
-            name,
-            value,
-            reason: reason.into(),
-        }
+        ParamError::invalid(name, value, reason).into()
     }
 
     /// Shorthand for [`HwError::Io`].
@@ -426,21 +400,6 @@ impl HwError {
     /// Whether retrying the operation may succeed (see [`ErrorKind::is_retryable`]).
     pub fn is_retryable(&self) -> bool {
         self.kind().is_retryable()
-    }
-}
-
-/// Returns an error naming the first non-finite sample of `x`, if any.
-///
-/// # Errors
-/// [`HwError::NonFinite`] with the index and value of the first NaN or infinity.
-pub fn check_finite(x: &[f32]) -> Result<()> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(HwError::NonFinite {
-            index,
-            value: x[index],
-            path: None,
-        }),
-        None => Ok(()),
     }
 }
 

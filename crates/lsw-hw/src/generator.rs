@@ -20,11 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{HwError, Result};
 use crate::wav::check_rate;
-
-/// The carrier frequency of the paper, Hz.
-pub const CARRIER_HZ: f64 = 19_000.0;
-/// The sample rate of the paper's recorder and DAC, Hz.
-pub const SAMPLE_RATE_HZ: u32 = 96_000;
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
 
 /// Something that produces samples on demand, phase-continuous across calls.
 pub trait Generator {
@@ -88,9 +84,9 @@ pub struct ToneConfig {
 impl Default for ToneConfig {
     fn default() -> Self {
         ToneConfig {
-            frequency_hz: CARRIER_HZ,
+            frequency_hz: PAPER_CARRIER_HZ,
             amplitude: 1.0,
-            sample_rate: SAMPLE_RATE_HZ,
+            sample_rate: PAPER_SAMPLE_RATE_HZ,
             phase_rad: 0.0,
         }
     }
@@ -257,10 +253,10 @@ impl Default for ChirpConfig {
         ChirpConfig {
             law: SweepLaw::Linear,
             start_hz: 0.0,
-            end_hz: f64::from(SAMPLE_RATE_HZ) / 2.0,
+            end_hz: f64::from(PAPER_SAMPLE_RATE_HZ) / 2.0,
             duration_s: 1.0,
             amplitude: 1.0,
-            sample_rate: SAMPLE_RATE_HZ,
+            sample_rate: PAPER_SAMPLE_RATE_HZ,
             end: SweepEnd::Repeat,
         }
     }

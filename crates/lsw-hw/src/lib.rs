@@ -3,18 +3,18 @@
 //! Hardware abstraction for AuraSense: the exciter (DAC), the recorder, the robot's
 //! stop input and joint state, WAV files and the dataset format.
 //!
-//! - Traits ([`traits`]): [`Exciter`], [`Recorder`] (with [`BlockInfo`]),
+//! - Traits: [`Exciter`], [`Recorder`] (with [`BlockInfo`]),
 //!   [`BlockSink`], [`StopSink`], [`JointStateSource`]; small, blocking, fallible,
 //!   with blanket `&mut T` impls, errors named by [`ErrorType`] and classified by
-//!   [`ErrorKind`] (see [`error`] for retry semantics).
+//!   [`ErrorKind`](lsw_core::ErrorKind) (see [`Error`] for retry semantics).
 //! - Implementations: files ([`WavRecorder`], [`WavSink`], [`WavExciter`], all
 //!   interruption-safe writers), memory ([`MemoryRecorder`], [`MemoryExciter`],
 //!   [`MemorySink`]), stop sinks ([`StopLog`], [`StopFlag`], [`LineStopSink`]), joints
 //!   ([`StaticJoints`], [`JointReplay`]) and, behind the off-by-default `live-audio`
 //!   feature, a sound card through cpal (`live::LiveRecorder`).
-//! - Generators ([`generator`]): [`ToneSource`], [`ChirpSource`].
-//! - Drivers ([`driver`]): [`record`], [`play`], [`StopLatch`].
-//! - Datasets ([`dataset`]): a folder with `manifest.json` and mono WAVs, validated
+//! - Generators ([`Generator`]): [`ToneSource`], [`ChirpSource`].
+//! - Drivers: [`record`], [`play`], [`StopLatch`].
+//! - Datasets ([`Dataset`], [`DatasetWriter`]): a folder with `manifest.json` and mono WAVs, validated
 //!   in full when opened and written so that an interrupted write never opens.
 //!
 //! Samples are `f32` in `[-1, 1)` (converter full scale), rates in Hz, times as
@@ -34,25 +34,27 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-pub mod dataset;
-pub mod driver;
-pub mod error;
-pub mod generator;
-pub mod joints;
+mod dataset;
+mod driver;
+mod error;
+mod generator;
+mod joints;
 #[cfg(feature = "live-audio")]
 pub mod live;
-pub mod memory;
-pub mod stop;
-pub mod traits;
+mod memory;
+mod stop;
+mod traits;
 pub mod wav;
 mod wav_stream;
 
-pub use dataset::{ArmMotion, Dataset, DatasetWriter, Manifest, RecordingMeta, TrackPoint};
+pub use dataset::{
+    distance_at, read_track, validate_track, Dataset, DatasetWriter, Manifest, RecordingMeta,
+    TrackPoint, MANIFEST_FILE, MAX_MANIFEST_BYTES, MAX_RECORDINGS, MAX_TRACK_BYTES, TRACK_HEADER,
+};
 pub use driver::{play, read_to_end, record, DriverError, RecordEnd, RecordOptions, RecordStats};
-pub use error::{Error, ErrorKind, ErrorType, HwError, Result};
+pub use error::{Error, ErrorType, HwError, Result};
 pub use generator::{
-    ChirpConfig, ChirpSource, Generator, SweepEnd, SweepLaw, ToneConfig, ToneSource, CARRIER_HZ,
-    SAMPLE_RATE_HZ,
+    ChirpConfig, ChirpSource, Generator, SweepEnd, SweepLaw, ToneConfig, ToneSource,
 };
 pub use joints::{JointReplay, StaticJoints};
 pub use memory::{Fault, MemoryExciter, MemoryRecorder, MemorySink};

@@ -50,8 +50,9 @@ use std::time::{Duration, Instant};
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, ErrorType, HwError, Result};
+use crate::error::{ErrorType, HwError, Result};
 use crate::traits::{BlockInfo, Exciter, Recorder};
+use lsw_core::check_finite;
 
 /// Settings of a [`LiveRecorder`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,7 +79,7 @@ impl Default for LiveConfig {
     fn default() -> Self {
         LiveConfig {
             device: None,
-            sample_rate: crate::generator::SAMPLE_RATE_HZ,
+            sample_rate: lsw_core::PAPER_SAMPLE_RATE_HZ,
             channel: 0,
             buffer_frames: 960,
             ring_s: 1.0,
@@ -152,12 +153,31 @@ impl GapDetector {
     }
 }
 
+/// Counters the audio callbacks share with the reader or writer.
 #[derive(Debug, Default)]
 struct Shared {
-    overrun: AtomicU64,
+    /// Samples lost at the ring: overruns of an input (ring full), underruns of an
+    /// output (ring empty after playback started).
+    lost: AtomicU64,
+    /// Frames an input's driver skipped (see [`GapDetector`]).
     gap: AtomicU64,
     xruns: AtomicU64,
     disconnected: AtomicBool,
+}
+
+/// The error callback of a stream: counts xruns and notes a device that went away.
+fn error_callback(shared: Arc<Shared>) -> impl FnMut(cpal::Error) + Send + 'static {
+    move |e: cpal::Error| match e.kind() {
+        cpal::ErrorKind::Xrun => {
+            shared.xruns.fetch_add(1, Ordering::Relaxed);
+        }
+        cpal::ErrorKind::DeviceNotAvailable
+        | cpal::ErrorKind::HostUnavailable
+        | cpal::ErrorKind::StreamInvalidated => {
+            shared.disconnected.store(true, Ordering::Release);
+        }
+        _ => {}
+    }
 }
 
 fn backend(e: &cpal::Error) -> HwError {
@@ -187,10 +207,7 @@ pub fn input_devices() -> Result<Vec<String>> {
     let devices = host.input_devices().map_err(|e| backend(&e))?;
     Ok(devices
         .map(|d| {
-            let name = d
-                .description()
-                .map(|x| x.name().to_string())
-                .unwrap_or_else(|_| "?".into());
+            let name = device_name(&d);
             match d.id() {
                 Ok(id) => format!("{id} ({name})"),
                 Err(_) => name,
@@ -296,25 +313,145 @@ fn choose_config(
     })
 }
 
-/// A [`Recorder`] on a live sound-card input (see the [module docs](self)).
-pub struct LiveRecorder {
+/// The length of a ring buffer of `ring_s` seconds at `sample_rate`.
+fn ring_len(ring_s: f64, sample_rate: u32) -> usize {
+    (ring_s * f64::from(sample_rate)).ceil() as usize
+}
+
+/// What a [`LiveRecorder`] and a [`LiveExciter`] have in common: a started stream,
+/// the counters its callbacks share, and the settings it was opened with.
+struct LiveStream {
     stream: cpal::Stream,
-    consumer: rtrb::Consumer<f32>,
     shared: Arc<Shared>,
+    dir: Direction,
     sample_rate: u32,
+    /// Longest wait in [`LiveStream::wait_for`].
     timeout: Duration,
-    clock: u64,
-    sequence: u64,
     device_name: String,
     channels: u16,
 }
 
+impl LiveStream {
+    /// Opens `cfg.device` for `dir` with the config [`choose_config`] picks, builds
+    /// the stream with `build` (given the device and that config) and starts it.
+    /// `shared` are the counters the callbacks of `build` update;
+    /// `cfg.read_timeout_s` becomes the timeout of [`LiveStream::wait_for`]. `cfg`
+    /// must be valid.
+    fn open<B>(cfg: &LiveConfig, dir: Direction, shared: Arc<Shared>, build: B) -> Result<Self>
+    where
+        B: FnOnce(
+            &cpal::Device,
+            cpal::StreamConfig,
+        ) -> std::result::Result<cpal::Stream, cpal::Error>,
+    {
+        let host = cpal::default_host();
+        let device = find_device(&host, cfg.device.as_deref(), dir)?;
+        let device_name = device_name(&device);
+        let ranges: Vec<cpal::SupportedStreamConfigRange> = match dir {
+            Direction::Input => device
+                .supported_input_configs()
+                .map_err(|e| backend(&e))?
+                .collect(),
+            Direction::Output => device
+                .supported_output_configs()
+                .map_err(|e| backend(&e))?
+                .collect(),
+        };
+        let config = choose_config(
+            &device_name,
+            &ranges,
+            cfg.sample_rate,
+            cfg.channel,
+            cfg.buffer_frames,
+        )?;
+        let channels = config.channels;
+        let stream = build(&device, config).map_err(|e| backend(&e))?;
+        stream.play().map_err(|e| backend(&e))?;
+        Ok(LiveStream {
+            stream,
+            shared,
+            dir,
+            sample_rate: cfg.sample_rate,
+            timeout: Duration::from_secs_f64(cfg.read_timeout_s),
+            device_name,
+            channels,
+        })
+    }
+
+    /// A `Debug` builder named `name` with the fields both directions show.
+    fn debug_struct<'a, 'b: 'a>(
+        &self,
+        f: &'a mut std::fmt::Formatter<'b>,
+        name: &str,
+    ) -> std::fmt::DebugStruct<'a, 'b> {
+        let mut d = f.debug_struct(name);
+        d.field("device", &self.device_name)
+            .field("sample_rate", &self.sample_rate)
+            .field("channels", &self.channels);
+        d
+    }
+
+    /// Waits until `slots()` reaches `need`, sleeping about as long as the missing
+    /// samples take to play or arrive.
+    ///
+    /// # Errors
+    /// [`HwError::Disconnected`] if the device went away; [`HwError::Timeout`] after
+    /// [`LiveStream::timeout`].
+    fn wait_for(&self, need: usize, slots: impl Fn() -> usize) -> Result<()> {
+        let start = Instant::now();
+        loop {
+            if self.shared.disconnected.load(Ordering::Acquire) {
+                return Err(self.gone());
+            }
+            let avail = slots();
+            if avail >= need {
+                return Ok(());
+            }
+            let waited = start.elapsed();
+            if waited >= self.timeout {
+                return Err(HwError::Timeout { after: waited });
+            }
+            let missing = (need - avail) as f64 / f64::from(self.sample_rate);
+            std::thread::sleep(Duration::from_secs_f64(missing.clamp(0.000_2, 0.005)));
+        }
+    }
+
+    /// The error of a device that went away.
+    fn gone(&self) -> HwError {
+        let dir = match self.dir {
+            Direction::Input => "input",
+            Direction::Output => "output",
+        };
+        HwError::Disconnected {
+            detail: format!("{dir} device `{}` went away", self.device_name),
+        }
+    }
+
+    fn xruns(&self) -> u64 {
+        self.shared.xruns.load(Ordering::Relaxed)
+    }
+
+    fn pause(&self) -> Result<()> {
+        self.stream.pause().map_err(|e| backend(&e))
+    }
+
+    fn resume(&self) -> Result<()> {
+        self.stream.play().map_err(|e| backend(&e))
+    }
+}
+
+/// A [`Recorder`] on a live sound-card input (see the [module docs](self)).
+pub struct LiveRecorder {
+    core: LiveStream,
+    consumer: rtrb::Consumer<f32>,
+    clock: u64,
+    sequence: u64,
+}
+
 impl std::fmt::Debug for LiveRecorder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LiveRecorder")
-            .field("device", &self.device_name)
-            .field("sample_rate", &self.sample_rate)
-            .field("channels", &self.channels)
+        self.core
+            .debug_struct(f, "LiveRecorder")
             .field("clock", &self.clock)
             .finish_non_exhaustive()
     }
@@ -330,87 +467,56 @@ impl LiveRecorder {
     /// float config at that rate; [`HwError::Backend`] for other backend failures.
     pub fn open(cfg: &LiveConfig) -> Result<Self> {
         cfg.validate()?;
-        let host = cpal::default_host();
-        let device = find_device(&host, cfg.device.as_deref(), Direction::Input)?;
-        let device_name = device_name(&device);
-        let ranges: Vec<cpal::SupportedStreamConfigRange> = device
-            .supported_input_configs()
-            .map_err(|e| backend(&e))?
-            .collect();
-        let config = choose_config(
-            &device_name,
-            &ranges,
-            cfg.sample_rate,
-            cfg.channel,
-            cfg.buffer_frames,
-        )?;
-        let channels = config.channels;
-        let ring = (cfg.ring_s * f64::from(cfg.sample_rate)).ceil() as usize;
-        let (mut producer, consumer) = rtrb::RingBuffer::<f32>::new(ring);
+        let (mut producer, consumer) =
+            rtrb::RingBuffer::<f32>::new(ring_len(cfg.ring_s, cfg.sample_rate));
         let shared = Arc::new(Shared::default());
-        let (cb_shared, err_shared) = (Arc::clone(&shared), Arc::clone(&shared));
+        let cb_shared = Arc::clone(&shared);
+        let err_cb = error_callback(Arc::clone(&shared));
         let ch = usize::from(cfg.channel);
-        let nch = usize::from(channels);
         let rate = cfg.sample_rate;
         let mut gaps = GapDetector::default();
-        let data_cb = move |data: &[f32], info: &cpal::InputCallbackInfo| {
-            let frames = data.len() / nch;
-            let capture = info.timestamp().capture.as_nanos();
-            let gap = gaps.gap(capture, frames as u64, rate);
-            if gap > 0 {
-                cb_shared.gap.fetch_add(gap, Ordering::Relaxed);
-            }
-            let n = frames.min(producer.slots());
-            if let Ok(chunk) = producer.write_chunk_uninit(n) {
-                chunk.fill_from_iter(data.iter().skip(ch).step_by(nch).copied());
-            }
-            if n < frames {
-                cb_shared
-                    .overrun
-                    .fetch_add((frames - n) as u64, Ordering::Relaxed);
-            }
-        };
-        let err_cb = move |e: cpal::Error| match e.kind() {
-            cpal::ErrorKind::Xrun => {
-                err_shared.xruns.fetch_add(1, Ordering::Relaxed);
-            }
-            cpal::ErrorKind::DeviceNotAvailable
-            | cpal::ErrorKind::HostUnavailable
-            | cpal::ErrorKind::StreamInvalidated => {
-                err_shared.disconnected.store(true, Ordering::Release);
-            }
-            _ => {}
-        };
-        let stream = device
-            .build_input_stream::<f32, _, _>(config, data_cb, err_cb, None)
-            .map_err(|e| backend(&e))?;
-        stream.play().map_err(|e| backend(&e))?;
+        let core = LiveStream::open(cfg, Direction::Input, shared, |device, config| {
+            let nch = usize::from(config.channels);
+            let data_cb = move |data: &[f32], info: &cpal::InputCallbackInfo| {
+                let frames = data.len() / nch;
+                let capture = info.timestamp().capture.as_nanos();
+                let gap = gaps.gap(capture, frames as u64, rate);
+                if gap > 0 {
+                    cb_shared.gap.fetch_add(gap, Ordering::Relaxed);
+                }
+                let n = frames.min(producer.slots());
+                if let Ok(chunk) = producer.write_chunk_uninit(n) {
+                    chunk.fill_from_iter(data.iter().skip(ch).step_by(nch).copied());
+                }
+                if n < frames {
+                    cb_shared
+                        .lost
+                        .fetch_add((frames - n) as u64, Ordering::Relaxed);
+                }
+            };
+            device.build_input_stream::<f32, _, _>(config, data_cb, err_cb, None)
+        })?;
         Ok(LiveRecorder {
-            stream,
+            core,
             consumer,
-            shared,
-            sample_rate: cfg.sample_rate,
-            timeout: Duration::from_secs_f64(cfg.read_timeout_s),
             clock: 0,
             sequence: 0,
-            device_name,
-            channels,
         })
     }
 
     /// The device's name.
     pub fn device_name(&self) -> &str {
-        &self.device_name
+        &self.core.device_name
     }
 
     /// The channel count of the stream opened (one of them is recorded).
     pub fn channels(&self) -> u16 {
-        self.channels
+        self.core.channels
     }
 
     /// xrun reports of the backend so far.
     pub fn xruns(&self) -> u64 {
-        self.shared.xruns.load(Ordering::Relaxed)
+        self.core.xruns()
     }
 
     /// Pauses the device stream (samples stop arriving; `read` times out).
@@ -418,7 +524,7 @@ impl LiveRecorder {
     /// # Errors
     /// [`HwError::Backend`] and others mapped from cpal.
     pub fn pause(&self) -> Result<()> {
-        self.stream.pause().map_err(|e| backend(&e))
+        self.core.pause()
     }
 
     /// Resumes a paused stream.
@@ -426,7 +532,7 @@ impl LiveRecorder {
     /// # Errors
     /// As [`LiveRecorder::pause`].
     pub fn resume(&self) -> Result<()> {
-        self.stream.play().map_err(|e| backend(&e))
+        self.core.resume()
     }
 }
 
@@ -436,40 +542,24 @@ impl ErrorType for LiveRecorder {
 
 impl Recorder for LiveRecorder {
     fn sample_rate(&self) -> u32 {
-        self.sample_rate
+        self.core.sample_rate
     }
 
     /// Waits until `buf` can be filled completely, then drains the ring into it.
     fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo> {
-        let start = Instant::now();
-        loop {
-            if self.shared.disconnected.load(Ordering::Acquire) {
-                return Err(HwError::Disconnected {
-                    detail: format!("input device `{}` went away", self.device_name),
-                });
-            }
-            let avail = self.consumer.slots();
-            if avail >= buf.len() {
-                break;
-            }
-            let waited = start.elapsed();
-            if waited >= self.timeout {
-                return Err(HwError::Timeout { after: waited });
-            }
-            let missing = (buf.len() - avail) as f64 / f64::from(self.sample_rate);
-            std::thread::sleep(Duration::from_secs_f64(missing.clamp(0.000_2, 0.005)));
-        }
-        let dropped = self.shared.overrun.swap(0, Ordering::AcqRel)
-            + self.shared.gap.swap(0, Ordering::AcqRel);
+        self.core.wait_for(buf.len(), || self.consumer.slots())?;
+        let shared = &self.core.shared;
+        let dropped = shared.lost.swap(0, Ordering::AcqRel) + shared.gap.swap(0, Ordering::AcqRel);
         let (head, tail) = self.consumer.pop_partial_slice(buf);
         let len = head.len() + tail.len();
         self.clock += dropped;
+        let rate = self.core.sample_rate;
         let info = BlockInfo {
-            sample_rate: self.sample_rate,
+            sample_rate: rate,
             sequence: self.sequence,
             first_sample: self.clock,
             len,
-            timestamp: BlockInfo::clock_time(self.clock, self.sample_rate),
+            timestamp: BlockInfo::clock_time(self.clock, rate),
             dropped,
         };
         self.clock += len as u64;
@@ -502,7 +592,7 @@ impl Default for LiveOutputConfig {
     fn default() -> Self {
         LiveOutputConfig {
             device: None,
-            sample_rate: crate::generator::SAMPLE_RATE_HZ,
+            sample_rate: lsw_core::PAPER_SAMPLE_RATE_HZ,
             channel: 0,
             buffer_frames: 960,
             ring_s: 0.2,
@@ -517,16 +607,7 @@ impl LiveOutputConfig {
     /// # Errors
     /// [`HwError::InvalidParameter`] naming the first bad field.
     pub fn validate(&self) -> Result<()> {
-        LiveConfig {
-            device: None,
-            sample_rate: self.sample_rate,
-            channel: self.channel,
-            buffer_frames: self.buffer_frames,
-            ring_s: self.ring_s,
-            read_timeout_s: self.write_timeout_s,
-        }
-        .validate()
-        .map_err(|e| match e {
+        self.as_live().validate().map_err(|e| match e {
             HwError::InvalidParameter {
                 name: "read_timeout_s",
                 value,
@@ -539,13 +620,18 @@ impl LiveOutputConfig {
             other => other,
         })
     }
-}
 
-#[derive(Debug, Default)]
-struct OutShared {
-    underrun: AtomicU64,
-    xruns: AtomicU64,
-    disconnected: AtomicBool,
+    /// The same settings as a [`LiveConfig`] (`write_timeout_s` as `read_timeout_s`).
+    fn as_live(&self) -> LiveConfig {
+        LiveConfig {
+            device: self.device.clone(),
+            sample_rate: self.sample_rate,
+            channel: self.channel,
+            buffer_frames: self.buffer_frames,
+            ring_s: self.ring_s,
+            read_timeout_s: self.write_timeout_s,
+        }
+    }
 }
 
 /// An [`Exciter`] on a live sound-card output: `write` queues samples in a wait-free
@@ -567,21 +653,14 @@ struct OutShared {
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct LiveExciter {
-    stream: cpal::Stream,
+    core: LiveStream,
     producer: rtrb::Producer<f32>,
-    shared: Arc<OutShared>,
-    sample_rate: u32,
-    timeout: Duration,
-    device_name: String,
-    channels: u16,
 }
 
 impl std::fmt::Debug for LiveExciter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LiveExciter")
-            .field("device", &self.device_name)
-            .field("sample_rate", &self.sample_rate)
-            .field("channels", &self.channels)
+        self.core
+            .debug_struct(f, "LiveExciter")
             .finish_non_exhaustive()
     }
 }
@@ -594,85 +673,56 @@ impl LiveExciter {
     /// As [`LiveRecorder::open`].
     pub fn open(cfg: &LiveOutputConfig) -> Result<Self> {
         cfg.validate()?;
-        let host = cpal::default_host();
-        let device = find_device(&host, cfg.device.as_deref(), Direction::Output)?;
-        let device_name = device_name(&device);
-        let ranges: Vec<cpal::SupportedStreamConfigRange> = device
-            .supported_output_configs()
-            .map_err(|e| backend(&e))?
-            .collect();
-        let config = choose_config(
-            &device_name,
-            &ranges,
-            cfg.sample_rate,
-            cfg.channel,
-            cfg.buffer_frames,
-        )?;
-        let channels = config.channels;
-        let ring = (cfg.ring_s * f64::from(cfg.sample_rate)).ceil() as usize;
-        let (producer, mut consumer) = rtrb::RingBuffer::<f32>::new(ring);
-        let shared = Arc::new(OutShared::default());
-        let (cb_shared, err_shared) = (Arc::clone(&shared), Arc::clone(&shared));
+        let (producer, mut consumer) =
+            rtrb::RingBuffer::<f32>::new(ring_len(cfg.ring_s, cfg.sample_rate));
+        let shared = Arc::new(Shared::default());
+        let cb_shared = Arc::clone(&shared);
+        let err_cb = error_callback(Arc::clone(&shared));
         let ch = usize::from(cfg.channel);
-        let nch = usize::from(channels);
         let mut primed = false;
-        let data_cb = move |data: &mut [f32], _info: &cpal::OutputCallbackInfo| {
-            data.fill(0.0);
-            let frames = data.len() / nch;
-            let n = frames.min(consumer.slots());
-            if let Ok(chunk) = consumer.read_chunk(n) {
-                let (a, b) = chunk.as_slices();
-                for (frame, &v) in data.chunks_exact_mut(nch).zip(a.iter().chain(b)) {
-                    frame[ch] = v;
-                }
-                chunk.commit_all();
-            }
-            primed |= n > 0;
-            if primed && n < frames {
-                cb_shared
-                    .underrun
-                    .fetch_add((frames - n) as u64, Ordering::Relaxed);
-            }
-        };
-        let err_cb = move |e: cpal::Error| match e.kind() {
-            cpal::ErrorKind::Xrun => {
-                err_shared.xruns.fetch_add(1, Ordering::Relaxed);
-            }
-            cpal::ErrorKind::DeviceNotAvailable
-            | cpal::ErrorKind::HostUnavailable
-            | cpal::ErrorKind::StreamInvalidated => {
-                err_shared.disconnected.store(true, Ordering::Release);
-            }
-            _ => {}
-        };
-        let stream = device
-            .build_output_stream::<f32, _, _>(config, data_cb, err_cb, None)
-            .map_err(|e| backend(&e))?;
-        stream.play().map_err(|e| backend(&e))?;
-        Ok(LiveExciter {
-            stream,
-            producer,
+        let core = LiveStream::open(
+            &cfg.as_live(),
+            Direction::Output,
             shared,
-            sample_rate: cfg.sample_rate,
-            timeout: Duration::from_secs_f64(cfg.write_timeout_s),
-            device_name,
-            channels,
-        })
+            |device, config| {
+                let nch = usize::from(config.channels);
+                let data_cb = move |data: &mut [f32], _info: &cpal::OutputCallbackInfo| {
+                    data.fill(0.0);
+                    let frames = data.len() / nch;
+                    let n = frames.min(consumer.slots());
+                    if let Ok(chunk) = consumer.read_chunk(n) {
+                        let (a, b) = chunk.as_slices();
+                        for (frame, &v) in data.chunks_exact_mut(nch).zip(a.iter().chain(b)) {
+                            frame[ch] = v;
+                        }
+                        chunk.commit_all();
+                    }
+                    primed |= n > 0;
+                    if primed && n < frames {
+                        cb_shared
+                            .lost
+                            .fetch_add((frames - n) as u64, Ordering::Relaxed);
+                    }
+                };
+                device.build_output_stream::<f32, _, _>(config, data_cb, err_cb, None)
+            },
+        )?;
+        Ok(LiveExciter { core, producer })
     }
 
     /// The device's name.
     pub fn device_name(&self) -> &str {
-        &self.device_name
+        &self.core.device_name
     }
 
     /// Samples of silence played because the ring ran empty after playback started.
     pub fn underruns(&self) -> u64 {
-        self.shared.underrun.load(Ordering::Relaxed)
+        self.core.shared.lost.load(Ordering::Relaxed)
     }
 
     /// xrun reports of the backend so far.
     pub fn xruns(&self) -> u64 {
-        self.shared.xruns.load(Ordering::Relaxed)
+        self.core.xruns()
     }
 
     /// Waits until every queued sample has gone to the device (or `timeout`).
@@ -684,8 +734,8 @@ impl LiveExciter {
         let start = Instant::now();
         let cap = self.producer.buffer().capacity();
         loop {
-            if self.shared.disconnected.load(Ordering::Acquire) {
-                return Err(self.gone());
+            if self.core.shared.disconnected.load(Ordering::Acquire) {
+                return Err(self.core.gone());
             }
             if self.producer.slots() == cap {
                 return Ok(());
@@ -704,7 +754,7 @@ impl LiveExciter {
     /// # Errors
     /// Mapped from cpal.
     pub fn pause(&self) -> Result<()> {
-        self.stream.pause().map_err(|e| backend(&e))
+        self.core.pause()
     }
 
     /// Resumes a paused stream.
@@ -712,13 +762,7 @@ impl LiveExciter {
     /// # Errors
     /// Mapped from cpal.
     pub fn resume(&self) -> Result<()> {
-        self.stream.play().map_err(|e| backend(&e))
-    }
-
-    fn gone(&self) -> HwError {
-        HwError::Disconnected {
-            detail: format!("output device `{}` went away", self.device_name),
-        }
+        self.core.resume()
     }
 }
 
@@ -728,11 +772,11 @@ impl ErrorType for LiveExciter {
 
 impl Exciter for LiveExciter {
     fn sample_rate(&self) -> u32 {
-        self.sample_rate
+        self.core.sample_rate
     }
 
     fn write(&mut self, buf: &[f32]) -> Result<()> {
-        check_finite(buf)?;
+        check_finite("buf", buf)?;
         let cap = self.producer.buffer().capacity();
         if buf.len() > cap {
             return Err(HwError::LengthMismatch {
@@ -741,22 +785,7 @@ impl Exciter for LiveExciter {
                 got: buf.len(),
             });
         }
-        let start = Instant::now();
-        loop {
-            if self.shared.disconnected.load(Ordering::Acquire) {
-                return Err(self.gone());
-            }
-            let free = self.producer.slots();
-            if free >= buf.len() {
-                break;
-            }
-            let waited = start.elapsed();
-            if waited >= self.timeout {
-                return Err(HwError::Timeout { after: waited });
-            }
-            let missing = (buf.len() - free) as f64 / f64::from(self.sample_rate);
-            std::thread::sleep(Duration::from_secs_f64(missing.clamp(0.000_2, 0.005)));
-        }
+        self.core.wait_for(buf.len(), || self.producer.slots())?;
         let (_, rest) = self.producer.push_partial_slice(buf);
         debug_assert!(rest.is_empty());
         Ok(())

@@ -7,9 +7,11 @@
 
 use std::time::Duration;
 
-use crate::error::{check_finite, ErrorKind, ErrorType, HwError, Result};
+use crate::error::{ErrorType, HwError, Result};
 use crate::traits::{BlockInfo, BlockSink, Exciter, GapPolicy, Recorder};
 use crate::wav::check_rate;
+use lsw_core::check_finite;
+use lsw_core::ErrorKind;
 
 /// A fault a [`MemoryRecorder`] injects at a given `read` call, to exercise error
 /// handling in consumers.
@@ -66,7 +68,7 @@ impl MemoryRecorder {
         if block_size == 0 {
             return Err(HwError::invalid("block_size", 0.0, "must be at least 1"));
         }
-        check_finite(&samples)?;
+        check_finite("samples", &samples)?;
         Ok(MemoryRecorder {
             samples,
             sample_rate,
@@ -236,7 +238,7 @@ impl Exciter for MemoryExciter {
 
     /// Appends `buf` (allocates as the vector grows).
     fn write(&mut self, buf: &[f32]) -> Result<()> {
-        check_finite(buf)?;
+        check_finite("buf", buf)?;
         self.samples.extend_from_slice(buf);
         Ok(())
     }
@@ -297,7 +299,7 @@ impl ErrorType for MemorySink {
 impl BlockSink for MemorySink {
     fn write_block(&mut self, samples: &[f32], info: &BlockInfo) -> Result<()> {
         check_block(self.sample_rate, samples, info)?;
-        check_finite(samples)?;
+        check_finite("samples", samples)?;
         if self.gap_policy == GapPolicy::ZeroFill {
             let gap = usize::try_from(info.dropped).map_err(|_| {
                 HwError::invalid("dropped", info.dropped as f64, "gap too large for memory")

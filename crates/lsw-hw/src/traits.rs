@@ -2,7 +2,7 @@
 //! [`JointStateSource`].
 //!
 //! Each trait is small, blocking and fallible, and names its error through
-//! [`ErrorType`] so generic code can react to [`ErrorKind`](crate::ErrorKind)s. Every
+//! [`ErrorType`] so generic code can react to [`ErrorKind`](lsw_core::ErrorKind)s. Every
 //! trait has a blanket implementation for `&mut T`, so a driver can take a device by
 //! value or by mutable reference.
 //!
@@ -12,6 +12,8 @@
 
 use std::borrow::Cow;
 use std::time::Duration;
+
+use lsw_core::StreamTime;
 
 use serde::{Deserialize, Serialize};
 
@@ -31,7 +33,7 @@ pub trait Exciter: ErrorType {
     ///
     /// # Errors
     /// Device-specific; a non-finite sample is an
-    /// [`InvalidInput`](crate::ErrorKind::InvalidInput) error in the implementations of
+    /// [`InvalidInput`](lsw_core::ErrorKind::InvalidInput) error in the implementations of
     /// this crate, and nothing of `buf` is played then.
     fn write(&mut self, buf: &[f32]) -> Result<(), Self::Error>;
 }
@@ -80,18 +82,16 @@ impl BlockInfo {
         self.first_sample + self.len as u64
     }
 
-    /// The time of sample number `sample` on a stream clock of `sample_rate` Hz
-    /// (`sample / sample_rate`, truncated to whole nanoseconds; zero for a zero rate).
+    /// The time of sample number `sample` on a stream clock of `sample_rate` Hz:
+    /// [`StreamTime::duration`] (`sample / sample_rate`, truncated to whole
+    /// nanoseconds), and zero for a zero rate.
     pub fn clock_time(sample: u64, sample_rate: u32) -> Duration {
-        if sample_rate == 0 {
-            return Duration::ZERO;
-        }
-        let rate = u64::from(sample_rate);
-        let secs = sample / rate;
-        let rem = sample % rate;
-        // rem < rate <= u32::MAX, so rem * 1e9 fits in u64
-        let nanos = rem * 1_000_000_000 / rate;
-        Duration::new(secs, nanos as u32)
+        StreamTime::new(sample, sample_rate).duration()
+    }
+
+    /// The block's first sample on the stream clock.
+    pub fn start(&self) -> StreamTime {
+        StreamTime::new(self.first_sample, self.sample_rate)
     }
 }
 
@@ -109,9 +109,9 @@ pub trait Recorder: ErrorType {
     /// [`BlockInfo::dropped`].
     ///
     /// # Errors
-    /// Device-specific, classified by kind: [`Overrun`](crate::ErrorKind::Overrun),
-    /// [`Dropout`](crate::ErrorKind::Dropout) and [`Timeout`](crate::ErrorKind::Timeout)
-    /// are retryable (call `read` again); [`Disconnected`](crate::ErrorKind::Disconnected)
+    /// Device-specific, classified by kind: [`Overrun`](lsw_core::ErrorKind::Overrun),
+    /// [`Dropout`](lsw_core::ErrorKind::Dropout) and [`Timeout`](lsw_core::ErrorKind::Timeout)
+    /// are retryable (call `read` again); [`Disconnected`](lsw_core::ErrorKind::Disconnected)
     /// is not.
     fn read(&mut self, buf: &mut [f32]) -> Result<BlockInfo, Self::Error>;
 }

@@ -58,7 +58,8 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use crate::error::{check_finite, HwError, Result};
+use crate::error::{HwError, Result};
+use lsw_core::check_finite;
 
 /// Reads a mono WAV file into `f32` samples in `[-1, 1)`.
 ///
@@ -103,7 +104,7 @@ pub fn read_mono_with_rate(path: impl AsRef<Path>) -> Result<(Vec<f32>, u32)> {
 pub fn write_mono(path: impl AsRef<Path>, samples: &[f32], sample_rate: u32) -> Result<()> {
     let path = path.as_ref();
     check_rate(sample_rate)?;
-    check_finite(samples)?;
+    check_finite("samples", samples)?;
     // atomically: NAME.partial, synced, then renamed over NAME
     let tmp = partial_path(path);
     let res = (|| {

@@ -7,10 +7,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_finite, ErrorType, HwError, Result};
+use crate::error::{ErrorType, HwError, Result};
 use crate::memory::check_block;
 use crate::traits::{BlockInfo, BlockSink, Exciter, GapPolicy, Recorder};
 use crate::wav::{check_rate, decode_into, open_mono};
+use lsw_core::check_finite;
 
 /// The length of the canonical header the writers emit.
 const HEADER_LEN: u64 = 44;
@@ -167,7 +168,7 @@ impl PartialWav {
     }
 
     fn write(&mut self, samples: &[f32]) -> Result<()> {
-        check_finite(samples)?;
+        check_finite("samples", samples)?;
         self.check_room(samples.len() as u64)?;
         self.bytes.clear();
         for s in samples {
@@ -323,7 +324,7 @@ impl BlockSink for WavSink {
     /// Writes the block (after `info.dropped` zeros under [`GapPolicy::ZeroFill`]).
     fn write_block(&mut self, samples: &[f32], info: &BlockInfo) -> Result<()> {
         check_block(self.inner.sample_rate, samples, info)?;
-        check_finite(samples)?;
+        check_finite("samples", samples)?;
         if self.gap_policy == GapPolicy::ZeroFill && info.dropped > 0 {
             self.inner.check_room(info.dropped + samples.len() as u64)?;
             self.inner.write_zeros(info.dropped)?;

@@ -5,10 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
-use lsw_hw::dataset::{distance_at, read_track, MANIFEST_FILE};
+use lsw_core::ArmMotion;
+use lsw_hw::{distance_at, read_track, MANIFEST_FILE};
 use lsw_hw::{
-    read_to_end, wav, ArmMotion, Dataset, DatasetWriter, HwError, Manifest, RecordingMeta,
-    TrackPoint,
+    read_to_end, wav, Dataset, DatasetWriter, HwError, Manifest, RecordingMeta, TrackPoint,
 };
 
 fn fresh_dir(name: &str) -> PathBuf {

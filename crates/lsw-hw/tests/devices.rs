@@ -6,11 +6,13 @@ use std::convert::Infallible;
 use std::time::Duration;
 
 use lsw_hw::{
-    play, read_to_end, record, BlockInfo, BlockSink, DriverError, Error, ErrorKind, ErrorType,
-    Exciter, Fault, GapPolicy, HwError, JointReplay, JointStateSource, LineStopSink, MemoryExciter,
-    MemoryRecorder, MemorySink, RecordEnd, RecordOptions, Recorder, StaticJoints, StopEvent,
-    StopFlag, StopKind, StopLatch, StopLog, StopReason, StopSink, ToneConfig, ToneSource,
+    play, read_to_end, record, BlockInfo, BlockSink, DriverError, Error, ErrorType, Exciter, Fault,
+    GapPolicy, HwError, JointReplay, JointStateSource, LineStopSink, MemoryExciter, MemoryRecorder,
+    MemorySink, RecordEnd, RecordOptions, Recorder, StaticJoints, StopEvent, StopFlag, StopKind,
+    StopLatch, StopLog, StopReason, StopSink, ToneConfig, ToneSource,
 };
+
+use lsw_core::ErrorKind;
 use proptest::prelude::*;
 
 fn ramp(n: usize) -> Vec<f32> {

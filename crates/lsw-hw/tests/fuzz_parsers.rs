@@ -39,11 +39,10 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
-use lsw_hw::dataset::{read_track, validate_track, MANIFEST_FILE};
+use lsw_core::ArmMotion;
 use lsw_hw::wav::{read_mono, repair};
-use lsw_hw::{
-    read_to_end, ArmMotion, Dataset, DatasetWriter, RecordingMeta, TrackPoint, WavRecorder,
-};
+use lsw_hw::{read_to_end, Dataset, DatasetWriter, RecordingMeta, TrackPoint, WavRecorder};
+use lsw_hw::{read_track, validate_track, MANIFEST_FILE};
 use peak_alloc::PeakAlloc;
 use proptest::prelude::*;
 use proptest::sample::Index;

@@ -7,13 +7,13 @@
 
 use std::path::{Path, PathBuf};
 
-use lsw_hw::dataset::{
-    distance_at, read_track, validate_track, MANIFEST_FILE, MAX_MANIFEST_BYTES, MAX_TRACK_BYTES,
-};
+use lsw_core::{ArmMotion, ErrorKind};
 use lsw_hw::wav::{read_mono, read_mono_with_rate, write_mono};
 use lsw_hw::{
-    read_to_end, ArmMotion, Dataset, DatasetWriter, ErrorKind, HwError, Manifest, RecordingMeta,
-    TrackPoint, WavRecorder,
+    distance_at, read_track, validate_track, MANIFEST_FILE, MAX_MANIFEST_BYTES, MAX_TRACK_BYTES,
+};
+use lsw_hw::{
+    read_to_end, Dataset, DatasetWriter, HwError, Manifest, RecordingMeta, TrackPoint, WavRecorder,
 };
 use proptest::prelude::*;
 

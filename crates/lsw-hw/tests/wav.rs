@@ -4,8 +4,9 @@
 
 use std::path::PathBuf;
 
+use lsw_core::ErrorKind;
 use lsw_hw::wav::{read_mono, read_mono_with_rate, write_mono};
-use lsw_hw::{ErrorKind, HwError};
+use lsw_hw::HwError;
 
 fn tmp(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("wav-tests");

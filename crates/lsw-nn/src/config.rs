@@ -9,12 +9,10 @@
 use lsw_dsp::frontend::FrontEndConfig;
 use serde::{Deserialize, Serialize};
 
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
+
 use crate::error::{NnError, Result};
 
-/// Sample rate of the paper's recorder, Hz.
-pub const PAPER_SAMPLE_RATE_HZ: f64 = 96_000.0;
-/// The paper's excitation tone, Hz.
-pub const PAPER_CARRIER_HZ: f64 = 19_000.0;
 /// Classifier window: 0.01 s at 96 kHz.
 pub const PAPER_WINDOW: usize = 960;
 /// Normalisation context: 0.3 s at 96 kHz.
@@ -52,7 +50,7 @@ pub const PAPER_NEGATIVES_PER_BATCH: usize = 16;
 /// One input channel of the network, derived from the analytic signal.
 ///
 /// Each channel is z-scored over the trailing normalisation context (see
-/// [`crate::features`]).
+/// [`crate::FeatureSeries`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Feature {
@@ -120,7 +118,7 @@ impl Feature {
 }
 
 /// How each channel is scaled over its trailing normalisation context
-/// (see [`crate::features`] for the exact formulas).
+/// (see [`crate::FeatureSeries`] for the exact formulas).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Normalisation {
@@ -232,7 +230,7 @@ pub struct CnnConfig {
 impl Default for CnnConfig {
     fn default() -> Self {
         Self {
-            sample_rate_hz: PAPER_SAMPLE_RATE_HZ,
+            sample_rate_hz: f64::from(PAPER_SAMPLE_RATE_HZ),
             carrier_hz: PAPER_CARRIER_HZ,
             front_end: None,
             features: vec![Feature::Envelope, Feature::PhaseDeviation],

@@ -2,6 +2,9 @@
 
 use std::path::PathBuf;
 
+pub(crate) use lsw_core::{check_finite, check_len};
+use lsw_core::{ErrorKind, ParamError};
+
 /// Errors of lsw-nn: invalid configurations and inputs, checkpoint problems, and failures
 /// reported by candle.
 #[derive(Debug, thiserror::Error)]
@@ -102,16 +105,59 @@ impl From<candle_core::Error> for NnError {
     }
 }
 
+impl From<ParamError> for NnError {
+    fn from(e: ParamError) -> Self {
+        match e {
+            ParamError::InvalidParameter {
+                name,
+                value,
+                reason,
+            } => NnError::InvalidConfig {
+                name,
+                value,
+                reason,
+            },
+            ParamError::LengthMismatch {
+                name,
+                expected,
+                got,
+            } => NnError::LengthMismatch {
+                name,
+                expected,
+                got,
+            },
+            ParamError::NonFinite { name, index, value } => {
+                NnError::NonFinite { name, index, value }
+            }
+            ParamError::TooShort { needed, got } => NnError::LengthMismatch {
+                name: "input",
+                expected: needed,
+                got,
+            },
+        }
+    }
+}
+
 /// Result alias of lsw-nn.
 pub type Result<T, E = NnError> = std::result::Result<T, E>;
 
 impl NnError {
     /// An [`NnError::InvalidConfig`].
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        Self::InvalidConfig {
-            name,
-            value,
-            reason: reason.into(),
+        ParamError::invalid(name, value, reason).into()
+    }
+
+    /// What kind of failure this is: [`ErrorKind::Io`] for file errors,
+    /// [`ErrorKind::Other`] for a diverged training run and candle's own errors, and
+    /// [`ErrorKind::InvalidInput`] for everything else (a bad configuration, input,
+    /// data set or checkpoint).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            NnError::Io { .. } => ErrorKind::Io,
+            NnError::Diverged { .. } => ErrorKind::Other,
+            #[cfg(feature = "train")]
+            NnError::Candle(_) => ErrorKind::Other,
+            _ => ErrorKind::InvalidInput,
         }
     }
 
@@ -129,36 +175,5 @@ impl NnError {
             path: path.into(),
             cause,
         }
-    }
-}
-
-/// Check that every value is finite.
-///
-/// # Errors
-/// [`NnError::NonFinite`] naming the first offending index.
-pub fn check_finite(name: &'static str, x: &[f32]) -> Result<()> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(NnError::NonFinite {
-            name,
-            index,
-            value: f64::from(x[index]),
-        }),
-        None => Ok(()),
-    }
-}
-
-/// Check a slice length.
-///
-/// # Errors
-/// [`NnError::LengthMismatch`] when `got != expected`.
-pub fn check_len(name: &'static str, expected: usize, got: usize) -> Result<()> {
-    if expected == got {
-        Ok(())
-    } else {
-        Err(NnError::LengthMismatch {
-            name,
-            expected,
-            got,
-        })
     }
 }

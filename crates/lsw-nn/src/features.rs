@@ -1,45 +1,4 @@
-//! Network input features from the analytic signal, and their normalisation.
-//!
-//! The input is the analytic signal `z[n] = a[n] e^{j phi[n]}` itself, carrier included,
-//! as lsw-dsp's front end (`lsw_dsp::frontend::FrontEnd`) produces it: the only phase
-//! convention of the workspace. The raw channels are formed in the order the config lists
-//! them (default: envelope, then phase deviation):
-//!
-//! * `Feature::Envelope`: `a[n] = |z[n]|`.
-//! * `Feature::PhaseDeviation`: the carrier-removed, unwrapped phase
-//!   `psi[n] = unwrap(arg z[n] - 2 pi f_c n / f_s)`, computed by lsw-dsp's
-//!   [`PhaseUnwrapper`] (the workspace's single unwrapper), in f64 so long streams lose
-//!   no precision. Only its differences matter: every normalisation removes the
-//!   context's mean or trend.
-//!
-//! [`PhaseUnwrapper`]: lsw_dsp::analytic::PhaseUnwrapper
-//!
-//! **Normalisation.** A window is the `W` samples ending at sample `e - 1` (exclusive end
-//! `e`). Its context is the trailing `C` samples `[e - C, e)` (C = 28 800 = 0.3 s): causal,
-//! the window is the last `W` samples of its context, so the batch and streaming paths
-//! see exactly the same numbers. Each channel of the window is z-scored with the context's
-//! mean and population standard deviation (two-pass, f64):
-//! `x'[n] = (x[n] - mean) / (std + norm_eps)`.
-//! A window needs `e >= C`: the first window of a recording ends at sample `C - 1`.
-//!
-//! **Carrier-relative normalisation** (`Normalisation::CarrierRelative`, not in the
-//! paper). With `u_i = 2 i / (C - 1) - 1` (`i = 0..C` over the context, so `u` runs from
-//! -1 to 1), fit the least-squares polynomial `p(u) = c_0 + c_1 u + c_2 u^2` of degree
-//! `detrend_order` to the context (f64 normal equations), and form the residual
-//! `r_i = x_i - p(u_i)`. The divisor is `D = relative_unit * |mean(context)| + norm_eps`
-//! for the envelope and `D = relative_unit + norm_eps` for the phase deviation; the window
-//! is `x'[j] = r_{C - W + j} / D`. This removes the slow pose-driven swing but keeps the
-//! ripple's depth relative to the carrier: a ripple `a = A (1 + m sin(...))` maps to
-//! `(m / relative_unit) sin(...)` whatever `A`.
-//!
-//! **Context channels** (`ContextEnvelope`, `ContextPhase`): the context is cut into `W`
-//! consecutive blocks of `C / W` samples, oldest first, and each block is averaged; with
-//! `ZScore` the `W` block means are z-scored with their own mean and population std; with
-//! `CarrierRelative` the block means of the residual `r_i` are divided by `D`.
-//!
-//! Windows are laid out channel-major: `[c * W + i]` for channel `c`, sample `i`, and a
-//! batch of `N` windows is `N * channels * W` values, i.e. the `[N, channels, W]` tensor.
-
+//! See [`FeatureSeries`]: its documentation is this module's.
 use lsw_dsp::analytic::PhaseUnwrapper;
 use lsw_dsp::Complex32;
 
@@ -261,6 +220,48 @@ fn carrier_relative(
     }
 }
 
+/// Network input features from the analytic signal, and their normalisation.
+///
+/// The input is the analytic signal `z[n] = a[n] e^{j phi[n]}` itself, carrier included,
+/// as lsw-dsp's front end (`lsw_dsp::frontend::FrontEnd`) produces it: the only phase
+/// convention of the workspace. The raw channels are formed in the order the config lists
+/// them (default: envelope, then phase deviation):
+///
+/// * `Feature::Envelope`: `a[n] = |z[n]|`.
+/// * `Feature::PhaseDeviation`: the carrier-removed, unwrapped phase
+///   `psi[n] = unwrap(arg z[n] - 2 pi f_c n / f_s)`, computed by lsw-dsp's
+///   [`PhaseUnwrapper`] (the workspace's single unwrapper), in f64 so long streams lose
+///   no precision. Only its differences matter: every normalisation removes the
+///   context's mean or trend.
+///
+/// [`PhaseUnwrapper`]: lsw_dsp::analytic::PhaseUnwrapper
+///
+/// **Normalisation.** A window is the `W` samples ending at sample `e - 1` (exclusive end
+/// `e`). Its context is the trailing `C` samples `[e - C, e)` (C = 28 800 = 0.3 s): causal,
+/// the window is the last `W` samples of its context, so the batch and streaming paths
+/// see exactly the same numbers. Each channel of the window is z-scored with the context's
+/// mean and population standard deviation (two-pass, f64):
+/// `x'[n] = (x[n] - mean) / (std + norm_eps)`.
+/// A window needs `e >= C`: the first window of a recording ends at sample `C - 1`.
+///
+/// **Carrier-relative normalisation** (`Normalisation::CarrierRelative`, not in the
+/// paper). With `u_i = 2 i / (C - 1) - 1` (`i = 0..C` over the context, so `u` runs from
+/// -1 to 1), fit the least-squares polynomial `p(u) = c_0 + c_1 u + c_2 u^2` of degree
+/// `detrend_order` to the context (f64 normal equations), and form the residual
+/// `r_i = x_i - p(u_i)`. The divisor is `D = relative_unit * |mean(context)| + norm_eps`
+/// for the envelope and `D = relative_unit + norm_eps` for the phase deviation; the window
+/// is `x'[j] = r_{C - W + j} / D`. This removes the slow pose-driven swing but keeps the
+/// ripple's depth relative to the carrier: a ripple `a = A (1 + m sin(...))` maps to
+/// `(m / relative_unit) sin(...)` whatever `A`.
+///
+/// **Context channels** (`ContextEnvelope`, `ContextPhase`): the context is cut into `W`
+/// consecutive blocks of `C / W` samples, oldest first, and each block is averaged; with
+/// `ZScore` the `W` block means are z-scored with their own mean and population std; with
+/// `CarrierRelative` the block means of the residual `r_i` are divided by `D`.
+///
+/// Windows are laid out channel-major: `[c * W + i]` for channel `c`, sample `i`, and a
+/// batch of `N` windows is `N * channels * W` values, i.e. the `[N, channels, W]` tensor.
+///
 /// The raw feature channels of one recording, ready for window extraction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureSeries {

@@ -4,7 +4,7 @@
 //! default-on `train` feature also the candle model (`CnnModel`), its training
 //! (`Trainer`) and `checkpoint::{save, load}`.
 //!
-//! Signal chain: analytic signal (envelope + phase, from lsw-dsp) -> [`features`]
+//! Signal chain: analytic signal (envelope + phase, from lsw-dsp) -> [`FeatureSeries`]
 //! (envelope, carrier-removed phase; z-scored over the trailing 0.3 s) -> 960-sample
 //! windows -> the CNN ([`engine::Engine`]) -> softmax p(obstacle) per 0.01 s window. The
 //! 0.3 s sliding detector that averages these lives in lsw-detect.
@@ -30,35 +30,43 @@
 //! operation (see docs/nn.md and `set_cpu_threads`).
 
 pub mod checkpoint;
-pub mod config;
+mod config;
 pub mod engine;
-pub mod error;
-pub mod features;
+mod error;
+mod features;
+#[cfg(all(test, feature = "train"))]
+mod grad_tests;
 #[cfg(feature = "train")]
-pub mod model;
+mod model;
 #[cfg(feature = "train")]
 pub mod optim;
-pub mod stream;
-pub mod svm;
+mod stream;
+mod svm;
 #[cfg(feature = "train")]
-pub mod train;
-pub mod weights;
+mod train;
+mod weights;
 
 #[cfg(feature = "train")]
 pub use candle_core::Device;
-#[cfg(feature = "train")]
-pub use checkpoint::Checkpoint;
-pub use checkpoint::{EpochMetrics, TrainingMeta};
-pub use config::{CnnConfig, Feature, LrSchedule, Normalisation, Preset, RawSignal, TrainConfig};
+pub use config::{
+    CnnConfig, Feature, LrSchedule, Normalisation, Preset, RawSignal, TrainConfig, MAX_CHANNELS,
+    MAX_CONTEXT, MAX_KERNEL, MAX_LAYERS, MAX_PARAMETERS, MAX_WINDOW, PAPER_CHANNELS, PAPER_CONTEXT,
+    PAPER_KERNEL, PAPER_LAYERS, PAPER_LEARNING_RATE, PAPER_NEGATIVES_PER_BATCH, PAPER_PADDING,
+    PAPER_POSITIVES_PER_BATCH, PAPER_STRIDE, PAPER_WINDOW,
+};
 pub use error::{NnError, Result};
 pub use features::FeatureSeries;
 #[cfg(feature = "train")]
-pub use model::{conv1d_kernel_grad, Cnn, CnnModel, ConvTape};
-pub use stream::StreamScorer;
-pub use svm::{Svm, SvmConfig, SvmFeatureConfig};
+pub use model::{Cnn, CnnModel};
+pub use stream::{StreamScorer, DEFAULT_MAX_BATCH};
+pub use svm::{
+    svm_features, CvPoint, CvReport, Standardizer, Svm, SvmConfig, SvmFeatureConfig, MAX_TRAIN,
+};
 #[cfg(feature = "train")]
-pub use train::{split_validation, Class, LabeledSequence, TrainReport, Trainer};
-pub use weights::CnnWeights;
+pub use train::{
+    checkpoint_dirs, split_validation, LabeledSequence, NoProgress, Progress, TrainReport, Trainer,
+};
+pub use weights::{expected_tensors, CnnWeights, N_CLASSES};
 
 /// Set the number of CPU threads candle uses, by setting `RAYON_NUM_THREADS` (read by
 /// rayon's global pool and by gemm's parallelism when they first start). Call it before

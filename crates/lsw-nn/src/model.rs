@@ -35,7 +35,7 @@ use candle_nn::{
 /// `conv_kernel_gradients_match_the_closed_form` checks this workaround against the
 /// closed-form gradient.
 #[derive(Debug)]
-pub struct ConvTape {
+pub(crate) struct ConvTape {
     /// Per layer: the convolution's input (detached).
     inputs: Vec<Tensor>,
     /// Per layer: a zero variable added to the convolution's output; its gradient is the
@@ -51,7 +51,7 @@ pub struct ConvTape {
 ///
 /// # Errors
 /// candle's shape errors.
-pub fn conv1d_kernel_grad(
+pub(crate) fn conv1d_kernel_grad(
     x: &Tensor,
     grad_y: &Tensor,
     kernel: usize,
@@ -129,7 +129,7 @@ impl Cnn {
     ///
     /// # Errors
     /// candle's shape errors.
-    pub fn forward_probed(&self, x: &Tensor, train: bool) -> Result<(Tensor, ConvTape)> {
+    pub(crate) fn forward_probed(&self, x: &Tensor, train: bool) -> Result<(Tensor, ConvTape)> {
         let mut tape = ConvTape {
             inputs: Vec::with_capacity(self.convs.len()),
             probes: Vec::with_capacity(self.convs.len()),
@@ -152,7 +152,7 @@ impl Cnn {
     ///
     /// # Errors
     /// candle's shape errors.
-    pub fn correct_conv_grads(&self, tape: &ConvTape, grads: &mut GradStore) -> Result<()> {
+    pub(crate) fn correct_conv_grads(&self, tape: &ConvTape, grads: &mut GradStore) -> Result<()> {
         for ((conv, x), probe) in self.convs.iter().zip(&tape.inputs).zip(&tape.probes) {
             let Some(gy) = grads.get(probe.as_tensor()) else {
                 continue;
@@ -338,7 +338,7 @@ impl CnnModel {
     }
 
     /// Logits `[N, 2]` (eval mode) of `windows` (`N * features * window` values,
-    /// channel-major, already normalised, see [`crate::features`]).
+    /// channel-major, already normalised, see [`crate::FeatureSeries`]).
     ///
     /// # Errors
     /// A length that is not a multiple of the window size, non-finite values, candle errors.

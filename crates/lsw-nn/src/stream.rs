@@ -87,7 +87,7 @@ impl StreamScorer {
     }
 
     /// A scorer on the int8 path: `weights` quantised with `calibration` (see
-    /// [`crate::engine::int8`]), the fastest kernel of this machine, one thread.
+    /// [`crate::engine::Int8Engine`]), the fastest kernel of this machine, one thread.
     ///
     /// # Errors
     /// `max_batch == 0`, an invalid model config, a calibration for another network or

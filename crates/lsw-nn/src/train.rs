@@ -18,15 +18,21 @@
 //! `max_val_windows`, a seeded subsample) in eval mode. Early stopping: stop after
 //! `patience` epochs without a validation-loss decrease larger than `min_delta`; the
 //! returned model has the best epoch's weights.
+//!
+//! **Progress.** The library draws nothing itself: [`Trainer::fit_with_progress`] reports
+//! each epoch's start, every step's running means and each finished epoch's metrics to a
+//! [`Progress`] that the caller supplies (the command line draws terminal bars with it);
+//! [`Trainer::fit`] reports to [`NoProgress`]. Reporting reads values the run computes
+//! anyway, so it changes no computation and no random draw.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use candle_core::{Device, Tensor, D};
+use lsw_core::Class;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, is_trainable, EpochMetrics, TrainingMeta};
 use crate::config::{CnnConfig, TrainConfig};
@@ -34,26 +40,6 @@ use crate::error::{NnError, Result};
 use crate::features::FeatureSeries;
 use crate::model::CnnModel;
 use crate::optim::Adam;
-
-/// The class of a window.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Class {
-    /// No obstacle near the arm (logit 0).
-    Negative,
-    /// An obstacle approaching (logit 1).
-    Positive,
-}
-
-impl Class {
-    /// Logit index: 0 negative, 1 positive.
-    pub fn index(self) -> u32 {
-        match self {
-            Self::Negative => 0,
-            Self::Positive => 1,
-        }
-    }
-}
 
 /// A labelled stretch of a recording.
 #[derive(Debug, Clone)]
@@ -144,6 +130,65 @@ pub struct TrainReport {
     /// True when early stopping ended the run before `max_epochs`.
     pub stopped_early: bool,
 }
+
+/// Receives progress reports from [`Trainer::fit_with_progress`].
+///
+/// Every method has an empty default, so an implementation overrides only what it
+/// shows. Per epoch the calls are: [`start_epoch`](Progress::start_epoch) once,
+/// [`step`](Progress::step) after each of the `steps` optimiser steps, then
+/// [`finish_epoch`](Progress::finish_epoch) once after validation (before the epoch's
+/// checkpoints are written). Epochs finished before a resume are not reported again.
+/// The reports only read the run's values: with any `Progress` the training results are
+/// bit-identical to those with [`NoProgress`].
+///
+/// ```
+/// use lsw_nn::Progress;
+/// use lsw_nn::checkpoint::EpochMetrics;
+///
+/// /// Prints one line per epoch.
+/// struct Lines;
+///
+/// impl Progress for Lines {
+///     fn finish_epoch(&mut self, m: &EpochMetrics) {
+///         eprintln!("epoch {}: train loss {:.4}", m.epoch, m.train_loss);
+///     }
+/// }
+///
+/// // trainer.fit_with_progress(&train, &val, None, &mut Lines)?;
+/// let mut p = Lines;
+/// p.start_epoch(1, 10); // the defaults do nothing
+/// p.finish_epoch(&EpochMetrics {
+///     epoch: 1,
+///     train_loss: 0.5,
+///     train_accuracy: 0.8,
+///     val_loss: None,
+///     val_accuracy: None,
+/// });
+/// ```
+pub trait Progress {
+    /// Epoch `epoch` (1-based) starts; it will take `steps` optimiser steps.
+    fn start_epoch(&mut self, epoch: usize, steps: usize) {
+        let _ = (epoch, steps);
+    }
+
+    /// Step `step` (1-based, `1..=steps`) of the current epoch is done; `mean_loss` and
+    /// `mean_accuracy` are the means over the epoch's steps so far.
+    fn step(&mut self, step: usize, mean_loss: f64, mean_accuracy: f64) {
+        let _ = (step, mean_loss, mean_accuracy);
+    }
+
+    /// The current epoch is done and validated: its metrics, as recorded in
+    /// [`TrainingMeta::epochs`] and [`TrainReport::epochs`].
+    fn finish_epoch(&mut self, metrics: &EpochMetrics) {
+        let _ = metrics;
+    }
+}
+
+/// A [`Progress`] that ignores every report (what [`Trainer::fit`] uses).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {}
 
 /// A model, its optimiser and the training state.
 #[derive(Debug)]
@@ -337,7 +382,8 @@ impl Trainer {
 
     /// Train until early stopping or `max_epochs`, validating on `val` every epoch.
     /// With `out_dir`, writes `out_dir/last` (weights, Adam state, metadata) after every
-    /// epoch and `out_dir/best` whenever validation improves.
+    /// epoch and `out_dir/best` whenever validation improves. Reports no progress; see
+    /// [`Trainer::fit_with_progress`].
     ///
     /// # Errors
     /// [`NnError::InvalidData`] when a class has no window; candle, I/O or divergence
@@ -348,6 +394,28 @@ impl Trainer {
         val: &[LabeledSequence],
         out_dir: Option<&Path>,
     ) -> Result<TrainReport> {
+        self.fit_with_progress(train, val, out_dir, &mut NoProgress)
+    }
+
+    /// [`Trainer::fit`], reporting progress to `progress` (see [`Progress`] for the
+    /// calls). When [`TrainConfig::progress`] is false, `progress` receives no calls.
+    /// The results do not depend on `progress`.
+    ///
+    /// # Errors
+    /// As [`Trainer::fit`].
+    pub fn fit_with_progress(
+        &mut self,
+        train: &[LabeledSequence],
+        val: &[LabeledSequence],
+        out_dir: Option<&Path>,
+        progress: &mut dyn Progress,
+    ) -> Result<TrainReport> {
+        let mut silent = NoProgress;
+        let progress: &mut dyn Progress = if self.cfg.progress {
+            progress
+        } else {
+            &mut silent
+        };
         let mcfg = self.model.config().clone();
         let pos = WindowPool::new(train, Class::Positive, &mcfg);
         let neg = WindowPool::new(train, Class::Negative, &mcfg);
@@ -376,7 +444,7 @@ impl Trainer {
             }
             let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
             rng.set_stream(epoch as u64);
-            let bar = progress_bar(self.cfg.progress, self.cfg.steps_per_epoch, epoch);
+            progress.start_epoch(epoch, self.cfg.steps_per_epoch);
             let (mut sum_loss, mut sum_acc) = (0.0, 0.0);
             for step in 0..self.cfg.steps_per_epoch {
                 self.fill_batch(&pos, &neg, &mut rng, &mut windows, &mut labels)?;
@@ -384,8 +452,7 @@ impl Trainer {
                 sum_loss += l;
                 sum_acc += a;
                 let k = (step + 1) as f64;
-                bar.set_message(format!("loss {:.4} acc {:.3}", sum_loss / k, sum_acc / k));
-                bar.inc(1);
+                progress.step(step + 1, sum_loss / k, sum_acc / k);
             }
             for _ in 0..self.cfg.bn_recalibration_batches {
                 self.fill_batch(&pos, &neg, &mut rng, &mut windows, &mut labels)?;
@@ -398,21 +465,16 @@ impl Trainer {
                 let (l, a) = evaluate_items(&self.model, &val_items)?;
                 (Some(l), Some(a))
             };
-            bar.finish_with_message(format!(
-                "loss {:.4} acc {:.3} | val loss {} acc {}",
-                sum_loss / steps,
-                sum_acc / steps,
-                val_loss.map_or("-".into(), |v| format!("{v:.4}")),
-                val_accuracy.map_or("-".into(), |v| format!("{v:.3}")),
-            ));
-            self.meta.steps = self.adam.step_count();
-            self.meta.epochs.push(EpochMetrics {
+            let metrics = EpochMetrics {
                 epoch,
                 train_loss: sum_loss / steps,
                 train_accuracy: sum_acc / steps,
                 val_loss,
                 val_accuracy,
-            });
+            };
+            progress.finish_epoch(&metrics);
+            self.meta.steps = self.adam.step_count();
+            self.meta.epochs.push(metrics);
             // Without validation data every epoch counts as an improvement.
             let improved = match (val_loss, self.meta.best_val_loss) {
                 (Some(v), Some(b)) => v < b - self.cfg.min_delta,
@@ -459,20 +521,6 @@ impl Trainer {
 /// Where `fit` writes its checkpoints: `(out_dir/best, out_dir/last)`.
 pub fn checkpoint_dirs(out_dir: &Path) -> (PathBuf, PathBuf) {
     (out_dir.join("best"), out_dir.join("last"))
-}
-
-fn progress_bar(show: bool, steps: usize, epoch: usize) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(steps as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_prefix(epoch.to_string());
-    bar
 }
 
 fn accuracy(logits: &Tensor, labels: &[u32]) -> Result<f64> {

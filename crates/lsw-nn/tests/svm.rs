@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
 
-use lsw_nn::svm::{svm_features, Svm, SvmConfig, SvmFeatureConfig};
+use lsw_nn::{svm_features, Svm, SvmConfig, SvmFeatureConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -26,13 +26,13 @@ fn matches_scikit_learn_svc() {
     let r: Reference = serde_json::from_str(include_str!("fixtures/svm_reference.json")).unwrap();
     for case in &r.cases {
         let m = Svm::fit(&r.x, &r.y, case.c, case.gamma, &SvmConfig::default()).unwrap();
-        let diff = (m.support.len() as f64 - case.n_support as f64).abs();
+        let diff = (m.support().len() as f64 - case.n_support as f64).abs();
         assert!(
             diff <= 2.0,
             "C {} gamma {}: {} support vectors, sklearn {}",
             case.c,
             case.gamma,
-            m.support.len(),
+            m.support().len(),
             case.n_support
         );
         for (x, want) in r.x_test.iter().zip(&case.decision) {
@@ -122,7 +122,7 @@ fn learns_separable_and_circles_and_cv_picks_a_nonlinear_kernel() {
     let p = std::env::temp_dir().join(format!("lsw-nn-svm-{}.json", std::process::id()));
     m.save(&p).unwrap();
     let back = Svm::load(&p).unwrap();
-    assert_eq!(back.support.len(), m.support.len());
+    assert_eq!(back.support().len(), m.support().len());
     for x in &xt {
         assert!((back.decision(x).unwrap() - m.decision(x).unwrap()).abs() < 1e-9);
     }

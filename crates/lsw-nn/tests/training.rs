@@ -6,9 +6,10 @@ mod common;
 use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
+use lsw_core::Class;
 use lsw_nn::checkpoint;
 use lsw_nn::{
-    split_validation, Class, CnnConfig, CnnModel, FeatureSeries, LabeledSequence, StreamScorer,
+    split_validation, CnnConfig, CnnModel, FeatureSeries, LabeledSequence, StreamScorer,
     TrainConfig, Trainer,
 };
 use rand::{Rng, SeedableRng};
@@ -362,4 +363,67 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
     assert!(s.process(&z[..200], &mut small).is_err());
     let nan = [lsw_dsp::Complex32::new(f32::NAN, 0.0)];
     assert!(s.process(&nan, &mut [0.0; 4]).is_err());
+}
+
+/// Records every progress report.
+#[derive(Default)]
+struct Recorder {
+    starts: Vec<(usize, usize)>,
+    steps: Vec<(usize, f64, f64)>,
+    finished: Vec<lsw_nn::checkpoint::EpochMetrics>,
+}
+
+impl lsw_nn::Progress for Recorder {
+    fn start_epoch(&mut self, epoch: usize, steps: usize) {
+        self.starts.push((epoch, steps));
+    }
+    fn step(&mut self, step: usize, mean_loss: f64, mean_accuracy: f64) {
+        self.steps.push((step, mean_loss, mean_accuracy));
+    }
+    fn finish_epoch(&mut self, metrics: &lsw_nn::checkpoint::EpochMetrics) {
+        self.finished.push(metrics.clone());
+    }
+}
+
+#[test]
+fn progress_reports_change_nothing() {
+    let cfg = task_cfg();
+    let data = dataset(&cfg, 2, 5);
+    let (train, val) = split_validation(&data, 0.5, 1);
+    let tc = TrainConfig {
+        steps_per_epoch: 10,
+        max_epochs: 3,
+        ..quick_train()
+    };
+    let mut a = Trainer::new(&cfg, &tc, &Device::Cpu).unwrap();
+    let ra = a.fit(&train, &val, None).unwrap();
+    let shown = TrainConfig {
+        progress: true,
+        ..tc.clone()
+    };
+    let mut b = Trainer::new(&cfg, &shown, &Device::Cpu).unwrap();
+    let mut rec = Recorder::default();
+    let rb = b.fit_with_progress(&train, &val, None, &mut rec).unwrap();
+    assert_eq!(ra, rb);
+    let (sa, sb) = (a.model().snapshot().unwrap(), b.model().snapshot().unwrap());
+    for (k, t) in &sa {
+        assert_eq!(common::max_abs_diff(t, &sb[k]), 0.0, "{k} differs");
+    }
+    assert_eq!(rec.starts, vec![(1, 10), (2, 10), (3, 10)]);
+    assert_eq!(rec.steps.len(), 30);
+    assert_eq!(rec.finished, rb.epochs);
+    // The last step's running means are the epoch's training metrics.
+    for (e, m) in rb.epochs.iter().enumerate() {
+        let (step, l, acc) = rec.steps[e * 10 + 9];
+        assert_eq!(step, 10);
+        assert!((l - m.train_loss).abs() < 1e-12 && (acc - m.train_accuracy).abs() < 1e-12);
+    }
+    // With `progress: false` the reporter receives nothing.
+    let mut c = Trainer::new(&cfg, &tc, &Device::Cpu).unwrap();
+    let mut silent = Recorder::default();
+    let rc = c
+        .fit_with_progress(&train, &val, None, &mut silent)
+        .unwrap();
+    assert_eq!(rc, ra);
+    assert!(silent.starts.is_empty() && silent.steps.is_empty() && silent.finished.is_empty());
 }

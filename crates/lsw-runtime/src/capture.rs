@@ -27,7 +27,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::{JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
-use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Recorder};
+use lsw_hw::{BlockInfo, ErrorType, Recorder};
+
+use lsw_core::ErrorKind;
 
 use crate::error::{Result, RuntimeError};
 

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use lsw_hw::ErrorKind;
+use lsw_core::{ErrorKind, ParamError};
 
 /// Everything the runtime can fail with.
 ///
@@ -111,17 +111,26 @@ impl From<lsw_detect::DetectError> for RuntimeError {
     }
 }
 
+/// A parameter error becomes [`RuntimeError::InvalidParameter`]; a buffer error keeps
+/// its whole message as the reason.
+impl From<ParamError> for RuntimeError {
+    fn from(e: ParamError) -> Self {
+        let (name, value, reason) = e.into_parameter();
+        RuntimeError::InvalidParameter {
+            name,
+            value,
+            reason,
+        }
+    }
+}
+
 /// The runtime's result type.
 pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
 
 impl RuntimeError {
     /// A bad parameter.
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        RuntimeError::InvalidParameter {
-            name,
-            value,
-            reason: reason.into(),
-        }
+        ParamError::invalid(name, value, reason).into()
     }
 
     /// A model-folder error.
@@ -132,13 +141,17 @@ impl RuntimeError {
         }
     }
 
-    /// Whether calling again can help ([`ErrorKind`] of the hardware layer): recorder
-    /// overruns and time-outs are retryable, everything else is fatal or bad input.
+    /// Whether calling again can help ([`ErrorKind`]): recorder overruns and
+    /// time-outs are retryable; the layers' errors keep their own kind; everything else
+    /// is bad input, or an I/O error on a model folder.
     pub fn kind(&self) -> ErrorKind {
         match self {
             RuntimeError::Recorder { kind, .. } | RuntimeError::Sink { kind, .. } => *kind,
             RuntimeError::Dropped { .. } => ErrorKind::Overrun,
             RuntimeError::Io { .. } => ErrorKind::Io,
+            RuntimeError::Dsp(e) => e.kind(),
+            RuntimeError::Nn(e) => e.kind(),
+            RuntimeError::Detect(e) => e.kind(),
             _ => ErrorKind::InvalidInput,
         }
     }

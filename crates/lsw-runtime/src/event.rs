@@ -2,8 +2,8 @@
 //! events, all on one time base, the sample index on the recorder's clock.
 
 use std::borrow::Cow;
-use std::time::Duration;
 
+use lsw_core::StreamTime;
 pub use lsw_detect::EventKind;
 use lsw_hw::{StopKind, StopReason};
 use serde::{Deserialize, Serialize};
@@ -23,7 +23,7 @@ pub enum Reason {
     Fault(Fault),
 }
 
-/// A failure of the sensing chain that stops the robot (see [`crate::watchdog`] for
+/// A failure of the sensing chain that stops the robot (see [`crate::Watchdog`] for
 /// how each is detected).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[non_exhaustive]
@@ -182,34 +182,6 @@ impl State {
     /// Whether this is a stop.
     pub fn is_stop(self) -> bool {
         matches!(self, State::Stop(_))
-    }
-}
-
-/// A position on the recorder's sample clock (dropped samples counted), the one time
-/// base of every output.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
-)]
-pub struct StreamTime {
-    /// The sample index.
-    pub sample: u64,
-    /// The clock's rate, Hz.
-    pub sample_rate: u32,
-}
-
-impl StreamTime {
-    /// Seconds since the start of the stream, `sample / sample_rate`.
-    pub fn seconds(self) -> f64 {
-        if self.sample_rate == 0 {
-            0.0
-        } else {
-            self.sample as f64 / f64::from(self.sample_rate)
-        }
-    }
-
-    /// The same as a [`Duration`] (truncated to whole nanoseconds).
-    pub fn duration(self) -> Duration {
-        lsw_hw::BlockInfo::clock_time(self.sample, self.sample_rate)
     }
 }
 

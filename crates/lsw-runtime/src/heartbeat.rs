@@ -33,7 +33,9 @@ use std::io;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use lsw_hw::{ErrorKind, ErrorType, StopReason, StopSink};
+use lsw_hw::{ErrorType, StopReason, StopSink};
+
+use lsw_core::ErrorKind;
 use serde::{Deserialize, Serialize};
 
 /// The size of the monitor's receive buffer, bytes. Longer datagrams are truncated by

@@ -21,8 +21,9 @@ use std::sync::Arc;
 
 use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
+use lsw_nn::checkpoint::TrainingMeta;
 use lsw_nn::engine::{Engine, EngineConfig, Int8Calibration};
-use lsw_nn::{CnnConfig, CnnWeights, FeatureSeries, TrainingMeta};
+use lsw_nn::{CnnConfig, CnnWeights, FeatureSeries};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, RuntimeError};

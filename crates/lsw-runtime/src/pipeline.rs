@@ -8,7 +8,7 @@
 //!
 //! # Time base
 //!
-//! Every output is placed on the recorder's sample clock ([`StreamTime`]): window `j`
+//! Every output is placed on the recorder's sample clock ([`StreamTime`](lsw_core::StreamTime)): window `j`
 //! ends (exclusive) at sample `origin + C + j·W`, where `origin` is the front end's
 //! [`FrontEnd::origin_samples`] (the warm-up with latency alignment), `C` the CNN's
 //! normalisation context and `W` its window. A decision ends with the window that
@@ -34,7 +34,7 @@
 //! faults: NaN samples are replaced by zeros, a gap of dropped samples up to
 //! [`WatchdogConfig::max_gap_s`](crate::WatchdogConfig::max_gap_s) is zero-filled
 //! (so the time base stays true), a repeated block is skipped, and a recorder
-//! time-out or overrun ([`ErrorKind::is_retryable`](lsw_hw::ErrorKind::is_retryable))
+//! time-out or overrun ([`ErrorKind::is_retryable`](lsw_core::ErrorKind::is_retryable))
 //! returns [`Step::Missed`]. What cannot be recovered from (a recorder that went
 //! away or failed otherwise, a longer gap, a processing or sink error) also stops
 //! the sink first, then ends the stream with the error.
@@ -53,18 +53,17 @@
 //! packing buffer once per thread, on the first call). The result for any `block_len`
 //! is the same (windows, decisions and events are identical; property-tested).
 
+use lsw_core::{ErrorKind, StreamTime};
 use lsw_detect::{DetectorConfig, MeanDetector};
 use lsw_dsp::frontend::FrontEnd;
 use lsw_dsp::Complex32;
-use lsw_hw::{BlockInfo, Error as _, ErrorKind, Recorder, StopSink};
+use lsw_hw::{BlockInfo, Error as _, Recorder, StopSink};
 use lsw_nn::engine::Precision;
 use lsw_nn::StreamScorer;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, RuntimeError};
-use crate::event::{
-    DecisionInfo, Event, EventKind, Fault, Output, Reason, State, StreamTime, WindowScore,
-};
+use crate::event::{DecisionInfo, Event, EventKind, Fault, Output, Reason, State, WindowScore};
 use crate::model::Model;
 use crate::watchdog::{Clock, FaultCounts, MonotonicClock, Watchdog, WatchdogConfig};
 
@@ -100,7 +99,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         Self {
             block_len: DEFAULT_BLOCK_LEN,
-            max_batch: lsw_nn::stream::DEFAULT_MAX_BATCH,
+            max_batch: lsw_nn::DEFAULT_MAX_BATCH,
             detector: None,
             watchdog: None,
             precision: Precision::F32,

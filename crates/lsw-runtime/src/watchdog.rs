@@ -1,50 +1,4 @@
-//! The signal-health watchdog: the checks that turn a broken sensing chain into a stop.
-//!
-//! A proximity sensor that fails silently is worse than none: a detached transmitter
-//! or a disconnected receiver produces no obstacle scores, so without these checks the
-//! arm would keep moving. [`Pipeline`](crate::Pipeline) runs a [`Watchdog`] beside the
-//! scorer on every sample it reads; each fault stops the robot with a reason that names
-//! it, and the stop is **latched**: it clears only after the signal has been healthy
-//! for [`WatchdogConfig::clear_after_s`] (0.5 s by default) *and* a detector decision
-//! computed from healthy samples only says that nothing is near.
-//!
-//! # The checks
-//!
-//! The signal checks run on consecutive chunks of [`WatchdogConfig::check_s`] (5 ms)
-//! on the recorder's sample clock, aligned to multiples of the chunk length (so the
-//! result does not depend on how the stream is split into blocks). A fault is reported
-//! at the end of the first chunk that shows it, so a fault that starts at sample `f`
-//! is reported by sample `f + 2·check` (10 ms at the defaults), well inside the 50 ms
-//! response time.
-//!
-//! | fault | token | what is measured | default threshold |
-//! |---|---|---|---|
-//! | NaN or ±∞ samples | `fault:non-finite` | any non-finite sample in a chunk (it is replaced by 0 before filtering) | one sample |
-//! | receiver disconnected | `fault:disconnect` | the chunk's standard deviation (raw input) | below [`disconnect_rms`](WatchdogConfig::disconnect_rms), 1e-6 |
-//! | clipping | `fault:clipping` | samples with `\|x\| ≥ clip_level` in a chunk | [`clip_samples`](WatchdogConfig::clip_samples) = 3 at 0.999 of full scale |
-//! | DC offset drift | `fault:dc-drift` | the chunk's mean minus [`dc_center`](WatchdogConfig::dc_center) | beyond ±[`dc_max`](WatchdogConfig::dc_max), 0.05 |
-//! | transmitter detached, amplifier off | `fault:carrier-loss` | the RMS of the analytic carrier `\|z\|` (after the band-pass) over a chunk | below [`carrier_min_rms`](WatchdogConfig::carrier_min_rms), 1e-3 |
-//! | carrier too strong | `fault:carrier-high` | the same | above [`carrier_max_rms`](WatchdogConfig::carrier_max_rms), 1.0 |
-//! | dropped or repeated blocks | `fault:dropped-blocks` | [`BlockInfo`](lsw_hw::BlockInfo) sequence and sample-clock gaps, recorder overruns | any |
-//! | stalled stream | `fault:stall` | wall-clock time between blocks (or a recorder time-out) | [`stall_s`](WatchdogConfig::stall_s), 40 ms |
-//! | compute deadline | `fault:deadline` | wall-clock time from a block's arrival to the end of its processing | [`deadline_s`](WatchdogConfig::deadline_s), 50 ms |
-//!
-//! When one chunk shows several, the first of non-finite, disconnect, clipping at both
-//! rails, DC drift, clipping at one rail names the fault (an offset that drives the
-//! signal into one rail is a DC drift); the raw checks of a chunk come before its
-//! carrier check.
-//!
-//! The defaults are deliberately wide, so an uncalibrated watchdog never stops a
-//! healthy sensor; [`WatchdogCalibrator`] derives tight thresholds from healthy
-//! recordings (`aurasense calibrate` reports them, `aurasense train` stores them in the
-//! model folder as `watchdog.json`). The two wall-clock checks run on a [`Clock`]
-//! ([`MonotonicClock`] by default, [`ManualClock`] in tests); offline runs over files
-//! ([`crate::offline`]) switch them off, so their output does not depend on the
-//! machine's load.
-//!
-//! Only the first fault of a latched stop names it: a second fault while stopped is
-//! counted ([`Watchdog::counts`]) and extends the stop, but does not change the reason.
-
+//! See [`Watchdog`]: its documentation is this module's.
 use std::fmt;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -69,7 +23,7 @@ const DISCONNECT_MARGIN: f64 = 1000.0;
 const DC_MARGIN: f64 = 3.0;
 const DC_FLOOR: f64 = 0.01;
 
-/// The watchdog's thresholds (see the [module docs](self) for what each one checks).
+/// The watchdog's thresholds (see [`Watchdog`] for what each one checks).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WatchdogConfig {
@@ -331,7 +285,54 @@ struct RawChunk {
     non_finite: u32,
 }
 
-/// The watchdog's state (see the [module docs](self)); [`crate::Pipeline`] owns one.
+/// The signal-health watchdog: the checks that turn a broken sensing chain into a stop.
+///
+/// A proximity sensor that fails silently is worse than none: a detached transmitter
+/// or a disconnected receiver produces no obstacle scores, so without these checks the
+/// arm would keep moving. [`Pipeline`](crate::Pipeline) runs a [`Watchdog`] beside the
+/// scorer on every sample it reads; each fault stops the robot with a reason that names
+/// it, and the stop is **latched**: it clears only after the signal has been healthy
+/// for [`WatchdogConfig::clear_after_s`] (0.5 s by default) *and* a detector decision
+/// computed from healthy samples only says that nothing is near.
+///
+/// # The checks
+///
+/// The signal checks run on consecutive chunks of [`WatchdogConfig::check_s`] (5 ms)
+/// on the recorder's sample clock, aligned to multiples of the chunk length (so the
+/// result does not depend on how the stream is split into blocks). A fault is reported
+/// at the end of the first chunk that shows it, so a fault that starts at sample `f`
+/// is reported by sample `f + 2·check` (10 ms at the defaults), well inside the 50 ms
+/// response time.
+///
+/// | fault | token | what is measured | default threshold |
+/// |---|---|---|---|
+/// | NaN or ±∞ samples | `fault:non-finite` | any non-finite sample in a chunk (it is replaced by 0 before filtering) | one sample |
+/// | receiver disconnected | `fault:disconnect` | the chunk's standard deviation (raw input) | below [`disconnect_rms`](WatchdogConfig::disconnect_rms), 1e-6 |
+/// | clipping | `fault:clipping` | samples with `\|x\| ≥ clip_level` in a chunk | [`clip_samples`](WatchdogConfig::clip_samples) = 3 at 0.999 of full scale |
+/// | DC offset drift | `fault:dc-drift` | the chunk's mean minus [`dc_center`](WatchdogConfig::dc_center) | beyond ±[`dc_max`](WatchdogConfig::dc_max), 0.05 |
+/// | transmitter detached, amplifier off | `fault:carrier-loss` | the RMS of the analytic carrier `\|z\|` (after the band-pass) over a chunk | below [`carrier_min_rms`](WatchdogConfig::carrier_min_rms), 1e-3 |
+/// | carrier too strong | `fault:carrier-high` | the same | above [`carrier_max_rms`](WatchdogConfig::carrier_max_rms), 1.0 |
+/// | dropped or repeated blocks | `fault:dropped-blocks` | [`BlockInfo`](lsw_hw::BlockInfo) sequence and sample-clock gaps, recorder overruns | any |
+/// | stalled stream | `fault:stall` | wall-clock time between blocks (or a recorder time-out) | [`stall_s`](WatchdogConfig::stall_s), 40 ms |
+/// | compute deadline | `fault:deadline` | wall-clock time from a block's arrival to the end of its processing | [`deadline_s`](WatchdogConfig::deadline_s), 50 ms |
+///
+/// When one chunk shows several, the first of non-finite, disconnect, clipping at both
+/// rails, DC drift, clipping at one rail names the fault (an offset that drives the
+/// signal into one rail is a DC drift); the raw checks of a chunk come before its
+/// carrier check.
+///
+/// The defaults are deliberately wide, so an uncalibrated watchdog never stops a
+/// healthy sensor; [`WatchdogCalibrator`] derives tight thresholds from healthy
+/// recordings (`aurasense calibrate` reports them, `aurasense train` stores them in the
+/// model folder as `watchdog.json`). The two wall-clock checks run on a [`Clock`]
+/// ([`MonotonicClock`] by default, [`ManualClock`] in tests); offline runs over files
+/// ([`crate::offline`]) switch them off, so their output does not depend on the
+/// machine's load.
+///
+/// Only the first fault of a latched stop names it: a second fault while stopped is
+/// counted ([`Watchdog::counts`]) and extends the stop, but does not change the reason.
+///
+/// The watchdog's state; [`crate::Pipeline`] owns one.
 ///
 /// It allocates nothing after [`Watchdog::new`].
 #[derive(Debug, Clone)]

@@ -14,7 +14,8 @@ use std::path::{Path, PathBuf};
 
 use lsw_dsp::frontend::FrontEndConfig;
 use lsw_hw::MemoryRecorder;
-use lsw_nn::{CnnConfig, TrainingMeta};
+use lsw_nn::checkpoint::TrainingMeta;
+use lsw_nn::CnnConfig;
 use lsw_runtime::{Model, NullSink, Pipeline, PipelineConfig, WatchdogConfig};
 use proptest::prelude::*;
 

@@ -6,7 +6,9 @@ use std::net::{SocketAddr, UdpSocket};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-use lsw_hw::{ErrorKind, StopKind, StopReason, StopSink};
+use lsw_hw::{StopKind, StopReason, StopSink};
+
+use lsw_core::ErrorKind;
 use lsw_runtime::{
     HeartbeatConfig, HeartbeatDatagram, HeartbeatError, HeartbeatMonitor, HeartbeatState,
     MonitorConfig, MonitorCounters, MonitorStatus, UdpHeartbeat,

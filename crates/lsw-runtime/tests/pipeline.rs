@@ -6,9 +6,11 @@
 use std::convert::Infallible;
 use std::sync::Arc;
 
+use lsw_core::ErrorKind;
 use lsw_detect::DetectorConfig;
-use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Fault as HwFault, MemoryRecorder, Recorder};
-use lsw_nn::{CnnModel, Device, FeatureSeries, TrainingMeta};
+use lsw_hw::{BlockInfo, ErrorType, Fault as HwFault, MemoryRecorder, Recorder};
+use lsw_nn::checkpoint::TrainingMeta;
+use lsw_nn::{CnnModel, Device, FeatureSeries};
 use lsw_runtime::{
     offline, CallbackSink, DetectorInfo, EventKind, Fault, ManualClock, Model, NullSink, Output,
     Pipeline, PipelineConfig, Precision, Reason, RuntimeError, State, StopCommand,

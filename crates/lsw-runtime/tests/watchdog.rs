@@ -252,7 +252,7 @@ fn a_model_folder_keeps_its_calibrated_watchdog() {
     let _ = std::fs::remove_dir_all(&dir);
     let cfg = calibrated();
     let model = tiny_model().with_watchdog(cfg.clone()).unwrap();
-    let meta = lsw_nn::TrainingMeta::default();
+    let meta = lsw_nn::checkpoint::TrainingMeta::default();
     model.save(&dir, &meta, None).unwrap();
     let back = Model::load(&dir).unwrap();
     assert_eq!(back.watchdog(), Some(&cfg));

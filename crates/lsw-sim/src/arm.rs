@@ -5,6 +5,7 @@
 //! keyframes; between two keyframes every joint follows a minimum-jerk profile, so
 //! joint speeds are smooth and zero at each keyframe.
 
+pub(crate) use lsw_core::ArmMotion;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -13,29 +14,6 @@ use crate::error::{Result, SimError};
 
 /// A joint configuration, rad.
 pub type Pose = [f64; JOINTS];
-
-/// How the arm moves during a recording (the dataset's `arm_motion` field).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ArmMotion {
-    /// Holds one pose.
-    Still,
-    /// Follows a repeatable, pre-programmed trajectory.
-    Trajectory,
-    /// Moves between random joint targets.
-    Random,
-}
-
-impl ArmMotion {
-    /// The name used in datasets: `still`, `trajectory` or `random`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ArmMotion::Still => "still",
-            ArmMotion::Trajectory => "trajectory",
-            ArmMotion::Random => "random",
-        }
-    }
-}
 
 /// One keyframe of a plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -8,12 +8,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use lsw_core::{PAPER_CARRIER_HZ, PAPER_SAMPLE_RATE_HZ};
+
 use crate::error::{check_range, Result, SimError};
 
-/// The paper's sample rate, 96 kHz.
-pub const PAPER_SAMPLE_RATE: u32 = 96_000;
-/// The paper's carrier on the robot arm, 19 kHz.
-pub const PAPER_CARRIER_HZ: f64 = 19_000.0;
 /// The carrier the paper used on the aluminium test pipe, 20 kHz.
 pub const PIPE_CARRIER_HZ: f64 = 20_000.0;
 /// Speed of sound in air at room temperature, m/s.
@@ -314,7 +312,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
-            sample_rate: PAPER_SAMPLE_RATE,
+            sample_rate: PAPER_SAMPLE_RATE_HZ,
             carrier_hz: PAPER_CARRIER_HZ,
             speed_of_sound_m_s: SPEED_OF_SOUND_M_S,
             control_rate_hz: 2_000.0,

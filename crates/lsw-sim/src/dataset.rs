@@ -4,11 +4,10 @@
 
 use std::path::Path;
 
-use lsw_hw::dataset::{ArmMotion as HwArmMotion, DatasetWriter, RecordingMeta, TrackPoint};
 use lsw_hw::Dataset;
+use lsw_hw::{DatasetWriter, RecordingMeta, TrackPoint};
 use serde::Serialize;
 
-use crate::arm::ArmMotion;
 use crate::config::SimConfig;
 use crate::error::{Result, SimError};
 use crate::scenario::{scenario_trials, Scenario, ScenarioOptions};
@@ -36,11 +35,7 @@ pub fn recording_meta(sim: &Simulator, spec: &TrialSpec, rec: &SimRecording) -> 
         // The format needs a carrier; noise and sweep recordings name the rig's.
         _ => sim.config().carrier_hz,
     };
-    let motion = match g.arm_motion {
-        ArmMotion::Still => HwArmMotion::Still,
-        ArmMotion::Trajectory => HwArmMotion::Trajectory,
-        ArmMotion::Random => HwArmMotion::Random,
-    };
+    let motion = g.arm_motion;
     let mut m = RecordingMeta::new(
         g.id.clone(),
         g.sample_rate,

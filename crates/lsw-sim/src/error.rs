@@ -1,5 +1,7 @@
 //! The error type of every fallible operation in this crate.
 
+pub(crate) use lsw_core::check_range;
+use lsw_core::{ErrorKind, ParamError};
 use thiserror::Error;
 
 /// Everything that can go wrong in `lsw-sim`.
@@ -96,28 +98,31 @@ pub type Result<T, E = SimError> = std::result::Result<T, E>;
 impl SimError {
     /// Shorthand for [`SimError::InvalidParameter`].
     pub fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> Self {
-        SimError::InvalidParameter {
-            name,
-            value,
-            reason: reason.into(),
+        ParamError::invalid(name, value, reason).into()
+    }
+
+    /// What kind of failure this is: the hardware layer's kind for
+    /// [`SimError::Hw`], [`ErrorKind::Io`] for file errors, and
+    /// [`ErrorKind::InvalidInput`] for everything else (a bad parameter, an unknown
+    /// name, an invalid track).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            SimError::Hw(e) => e.kind(),
+            SimError::Io { .. } => ErrorKind::Io,
+            _ => ErrorKind::InvalidInput,
         }
     }
 }
 
-/// Checks that `value` is finite and within `[min, max]`.
-///
-/// # Errors
-/// [`SimError::InvalidParameter`] naming the parameter.
-pub(crate) fn check_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<()> {
-    if !value.is_finite() {
-        return Err(SimError::invalid(name, value, "must be finite"));
-    }
-    if value < min || value > max {
-        return Err(SimError::invalid(
+/// A parameter error becomes [`SimError::InvalidParameter`]; a buffer error (which the
+/// simulator's own checks never raise) keeps its whole message as the reason.
+impl From<ParamError> for SimError {
+    fn from(e: ParamError) -> Self {
+        let (name, value, reason) = e.into_parameter();
+        SimError::InvalidParameter {
             name,
             value,
-            format!("must lie in [{min}, {max}]"),
-        ));
+            reason,
+        }
     }
-    Ok(())
 }

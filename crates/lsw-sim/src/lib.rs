@@ -34,21 +34,30 @@
 
 pub mod arm;
 pub mod catalogue;
-pub mod config;
-pub mod dataset;
-pub mod error;
-pub mod spec;
+mod config;
+mod dataset;
+mod error;
+mod spec;
 pub mod synth;
 pub mod track;
 
-pub use config::SimConfig;
+pub use config::{
+    check_frequency, ArmConfig, ContactConfig, DayConfig, LinkConfig, Mode, NoiseConfig, SimConfig,
+    StandingWaveConfig, JOINTS, PIEZO_SPACING_M, PIPE_CARRIER_HZ, SPEED_OF_SOUND_M_S,
+};
 pub use error::{Result, SimError};
-pub mod recorder;
-pub mod scenario;
-pub mod sim;
+mod recorder;
+mod scenario;
+mod sim;
 
-pub use dataset::{write_dataset, write_specs};
+pub use dataset::{recording_meta, track_points, write_dataset, write_specs, SIMULATION_FILE};
 pub use recorder::SimRecorder;
-pub use scenario::{scenario_trials, Scenario, ScenarioOptions};
+pub use scenario::{
+    human_approach, random_pose, scenario_trials, stick_approach, stick_start_m, Scenario,
+    ScenarioOptions, BOX_ANGLE_DEG, BOX_POSITION_M, FIELD_DURATION_S, MIDPOINT_M,
+    ROD_RETREAT_END_M, ROD_RETREAT_SPEED_M_S, SWEEP_ANGLES_DEG, SWEEP_POSITIONS_M,
+};
 pub use sim::Simulator;
-pub use spec::{GroundTruth, SimRecording, TrialSpec};
+pub use spec::{
+    Excitation, GroundTruth, ObstacleSpec, SimRecording, Track, Transmitter, TrialSpec,
+};

@@ -4,7 +4,9 @@
 
 use std::time::Duration;
 
-use lsw_hw::{BlockInfo, ErrorKind, ErrorType, Recorder};
+use lsw_hw::{BlockInfo, ErrorType, Recorder};
+
+use lsw_core::ErrorKind;
 
 use crate::error::{Result, SimError};
 use crate::sim::Simulator;

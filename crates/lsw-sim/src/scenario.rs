@@ -168,14 +168,18 @@ pub fn stick_start_m(scenario: Scenario) -> f64 {
     }
 }
 
-struct Builder<'a> {
-    cfg: &'a SimConfig,
+/// Collects the trials of one scenario, numbering them in order.
+struct Builder {
     scenario: Scenario,
+    /// The scenario's carrier tone.
+    tone: Excitation,
+    /// The arm of the bench recordings: still at [`HOME_POSE`].
+    bench: ArmPlan,
     next_index: u64,
     out: Vec<TrialSpec>,
 }
 
-impl Builder<'_> {
+impl Builder {
     #[allow(clippy::too_many_arguments)]
     fn push(
         &mut self,
@@ -203,27 +207,78 @@ impl Builder<'_> {
         self.next_index += 1;
     }
 
-    /// A field-study trial: [`FIELD_DURATION_S`] on the carbon-fibre link with the
-    /// transmitter on the surface.
-    fn push_field(
+    /// A bench trial: day 1, the arm still at [`HOME_POSE`].
+    fn push_bench(
         &mut self,
         id: String,
-        day: u32,
+        duration_s: f64,
         excitation: Excitation,
-        arm: ArmPlan,
+        material: &str,
+        transmitter: Transmitter,
         obstacle: Option<ObstacleSpec>,
     ) {
+        let arm = self.bench.clone();
+        self.push(
+            id,
+            1,
+            duration_s,
+            excitation,
+            material,
+            transmitter,
+            arm,
+            obstacle,
+        );
+    }
+
+    /// A field-study trial: [`FIELD_DURATION_S`] of the scenario's tone on the
+    /// carbon-fibre link with the transmitter on the surface.
+    fn push_field(&mut self, id: String, day: u32, arm: ArmPlan, obstacle: Option<ObstacleSpec>) {
         self.push(
             id,
             day,
             FIELD_DURATION_S,
-            excitation,
+            self.tone,
             CARBON_FIBRE,
             Transmitter::OnSurface,
             arm,
             obstacle,
         );
     }
+
+    /// The `k`-th negative field-study trial of `day` (no obstacle).
+    fn push_negative(&mut self, day: u32, k: usize, arm: ArmPlan) {
+        let name = self.scenario.name();
+        self.push_field(format!("{name}-d{day}-negative-{k:03}"), day, arm, None);
+    }
+}
+
+/// An obstacle `object` at `angle_deg` around the link and `position_m` from the
+/// receiver, moving along `track`.
+fn obstacle_spec(
+    object: &str,
+    angle_deg: f64,
+    position_m: f64,
+    track: DistanceTrack,
+) -> ObstacleSpec {
+    ObstacleSpec {
+        object: object.into(),
+        angle_deg,
+        position_m,
+        track,
+    }
+}
+
+/// Random arm motion over a field-study recording, from `pose`.
+fn field_random_arm(cfg: &SimConfig, pose: Pose, rng: &mut ChaCha8Rng) -> ArmPlan {
+    ArmPlan::random(&cfg.arm, pose, FIELD_DURATION_S, rng)
+}
+
+/// `segs` followed by a hold of `hold_s` at contact from `t` (none if `hold_s <= 0`).
+fn hold_at_contact(mut segs: Vec<Segment>, t: f64, hold_s: f64) -> Vec<Segment> {
+    if hold_s > 0.0 {
+        segs.push(seg(t, t + hold_s, 0.0, 0.0, Profile::Linear));
+    }
+    segs
 }
 
 fn seg(t0: f64, t1: f64, d0: f64, d1: f64, profile: Profile) -> Segment {
@@ -272,10 +327,8 @@ pub fn human_approach(
             ),
         });
     }
-    let mut segs = vec![seg(t0, impact_s, start_m, 0.0, Profile::HumanApproach)];
-    if hold_s > 0.0 {
-        segs.push(seg(impact_s, impact_s + hold_s, 0.0, 0.0, Profile::Linear));
-    }
+    let approach = seg(t0, impact_s, start_m, 0.0, Profile::HumanApproach);
+    let mut segs = hold_at_contact(vec![approach], impact_s, hold_s);
     if retreat_s > 0.0 {
         let t = impact_s + hold_s.max(0.0);
         segs.push(seg(t, t + retreat_s, 0.0, start_m, Profile::MinimumJerk));
@@ -299,11 +352,8 @@ pub fn stick_approach(
     check_range("start_m", start_m, 1e-4, 10.0)?;
     check_range("t0_s", t0_s, 0.0, 3600.0)?;
     let t1 = t0_s + start_m / speed_m_s;
-    let mut segs = vec![seg(t0_s, t1, start_m, 0.0, Profile::Linear)];
-    if hold_s > 0.0 {
-        segs.push(seg(t1, t1 + hold_s, 0.0, 0.0, Profile::Linear));
-    }
-    DistanceTrack::new(segs)
+    let approach = seg(t0_s, t1, start_m, 0.0, Profile::Linear);
+    DistanceTrack::new(hold_at_contact(vec![approach], t1, hold_s))
 }
 
 /// The specs of every recording of `scenario`.
@@ -350,13 +400,13 @@ pub fn scenario_trials(
     let tone = Excitation::Tone { freq_hz: carrier };
     let mut rng = rng_for(seed ^ 0x5ce9_a210_0000_0000, scenario as u64);
     let mut b = Builder {
-        cfg,
         scenario,
+        tone,
+        bench: ArmPlan::still(HOME_POSE),
         next_index: 0,
         out: Vec::new(),
     };
     let name = scenario.name();
-    let bench = ArmPlan::still(HOME_POSE);
     match scenario {
         Scenario::RodRetreat | Scenario::DetachedControl => {
             let n = opt.trials.unwrap_or(1);
@@ -372,22 +422,9 @@ pub fn scenario_trials(
                     seg(0.0, hold, 0.0, 0.0, Profile::Linear),
                     seg(hold, t_end, 0.0, ROD_RETREAT_END_M, Profile::Linear),
                 ])?;
-                let obstacle = ObstacleSpec {
-                    object: WOODEN_ROD.into(),
-                    angle_deg: 0.0,
-                    position_m: MIDPOINT_M,
-                    track,
-                };
-                b.push(
-                    format!("{name}-{k:03}"),
-                    1,
-                    t_end + 0.5,
-                    tone,
-                    ALUMINIUM_PIPE,
-                    tx,
-                    bench.clone(),
-                    Some(obstacle),
-                );
+                let obstacle = obstacle_spec(WOODEN_ROD, 0.0, MIDPOINT_M, track);
+                let id = format!("{name}-{k:03}");
+                b.push_bench(id, t_end + 0.5, tone, ALUMINIUM_PIPE, tx, Some(obstacle));
             }
         }
         Scenario::HandTouch => {
@@ -395,22 +432,12 @@ pub fn scenario_trials(
             for k in 0..n {
                 let peak = rng.random_range(0.25..0.45);
                 let track = human_approach(0.25, peak, 2.2, 0.8, 0.8)?;
-                let obstacle = ObstacleSpec {
-                    object: HUMAN_HAND.into(),
-                    angle_deg: rng.random_range(-20.0..20.0),
-                    position_m: rng.random_range(0.05..0.15),
-                    track,
-                };
-                b.push(
-                    format!("{name}-{k:03}"),
-                    1,
-                    4.5,
-                    tone,
-                    ALUMINIUM_PIPE,
-                    Transmitter::OnSurface,
-                    bench.clone(),
-                    Some(obstacle),
-                );
+                let angle = rng.random_range(-20.0..20.0);
+                let obstacle =
+                    obstacle_spec(HUMAN_HAND, angle, rng.random_range(0.05..0.15), track);
+                let id = format!("{name}-{k:03}");
+                let tx = Transmitter::OnSurface;
+                b.push_bench(id, 4.5, tone, ALUMINIUM_PIPE, tx, Some(obstacle));
             }
         }
         Scenario::AngleSweep | Scenario::LocationSweep | Scenario::MaterialSweep => {
@@ -437,22 +464,10 @@ pub fn scenario_trials(
             for (label, material, angle, pos) in conditions {
                 for k in 0..n {
                     let track = stick_approach(start, opt.stick_speed_m_s, lead, hold)?;
-                    let obstacle = ObstacleSpec {
-                        object: WOODEN_ROD.into(),
-                        angle_deg: angle,
-                        position_m: pos,
-                        track,
-                    };
-                    b.push(
-                        format!("{name}-{label}-{k:03}"),
-                        1,
-                        dur,
-                        tone,
-                        material,
-                        Transmitter::OnSurface,
-                        bench.clone(),
-                        Some(obstacle),
-                    );
+                    let obstacle = obstacle_spec(WOODEN_ROD, angle, pos, track);
+                    let id = format!("{name}-{label}-{k:03}");
+                    let tx = Transmitter::OnSurface;
+                    b.push_bench(id, dur, tone, material, tx, Some(obstacle));
                 }
             }
         }
@@ -482,16 +497,8 @@ pub fn scenario_trials(
                 end_hz: nyq.min(48_000.0),
             };
             for k in 0..n {
-                b.push(
-                    format!("{name}-{k:03}"),
-                    1,
-                    dur,
-                    sweep,
-                    CARBON_FIBRE,
-                    Transmitter::OnSurface,
-                    bench.clone(),
-                    None,
-                );
+                let id = format!("{name}-{k:03}");
+                b.push_bench(id, dur, sweep, CARBON_FIBRE, Transmitter::OnSurface, None);
             }
         }
         Scenario::FieldStaticArm | Scenario::FieldMovingArm => {
@@ -514,42 +521,28 @@ pub fn scenario_trials(
                         let hold = rng.random_range(0.1..0.4);
                         let retreat = rng.random_range(0.3..0.6);
                         let track = human_approach(start, peak, impact, hold, retreat)?;
-                        let obstacle = ObstacleSpec {
-                            object: (*obj).into(),
-                            angle_deg: rng.random_range(0.0..360.0),
-                            position_m: rng.random_range(0.0..0.30),
-                            track,
-                        };
+                        let angle = rng.random_range(0.0..360.0);
+                        let obstacle =
+                            obstacle_spec(obj, angle, rng.random_range(0.0..0.30), track);
                         let pose = random_pose(cfg, &mut rng);
                         let arm = if moving {
-                            ArmPlan::random(&cfg.arm, pose, FIELD_DURATION_S, &mut rng)
+                            field_random_arm(cfg, pose, &mut rng)
                         } else {
                             ArmPlan::still(pose)
                         };
-                        b.push_field(
-                            format!("{name}-d{day}-{obj}-{k:03}"),
-                            day,
-                            tone,
-                            arm,
-                            Some(obstacle),
-                        );
+                        let id = format!("{name}-d{day}-{obj}-{k:03}");
+                        b.push_field(id, day, arm, Some(obstacle));
                     }
                 }
                 for k in 0..negatives {
                     let pose = random_pose(cfg, &mut rng);
                     // Moving-arm study: three quarters move randomly, a quarter hold.
                     let arm = if moving && k % 4 != 3 {
-                        ArmPlan::random(&cfg.arm, pose, FIELD_DURATION_S, &mut rng)
+                        field_random_arm(cfg, pose, &mut rng)
                     } else {
                         ArmPlan::still(pose)
                     };
-                    b.push_field(
-                        format!("{name}-d{day}-negative-{k:03}"),
-                        day,
-                        tone,
-                        arm,
-                        None,
-                    );
+                    b.push_negative(day, k, arm);
                 }
             }
         }
@@ -561,19 +554,11 @@ pub fn scenario_trials(
                 for k in 0..per_day {
                     let jitter = rng.random_range(-0.03..0.03);
                     let (arm, track) = box_trajectory(jitter)?;
-                    let obstacle = ObstacleSpec {
-                        object: CARDBOARD_BOX.into(),
-                        angle_deg: BOX_ANGLE_DEG + rng.random_range(-8.0..8.0),
-                        position_m: BOX_POSITION_M + rng.random_range(-0.01..0.01),
-                        track,
-                    };
-                    b.push_field(
-                        format!("{name}-d{day}-{CARDBOARD_BOX}-{k:03}"),
-                        day,
-                        tone,
-                        arm,
-                        Some(obstacle),
-                    );
+                    let angle = BOX_ANGLE_DEG + rng.random_range(-8.0..8.0);
+                    let pos = BOX_POSITION_M + rng.random_range(-0.01..0.01);
+                    let obstacle = obstacle_spec(CARDBOARD_BOX, angle, pos, track);
+                    let id = format!("{name}-d{day}-{CARDBOARD_BOX}-{k:03}");
+                    b.push_field(id, day, arm, Some(obstacle));
                 }
                 for k in 0..negatives {
                     // Half run the same trajectory without the box, half move randomly.
@@ -581,20 +566,13 @@ pub fn scenario_trials(
                         box_trajectory(rng.random_range(-0.03..0.03))?.0
                     } else {
                         let pose = random_pose(cfg, &mut rng);
-                        ArmPlan::random(&cfg.arm, pose, FIELD_DURATION_S, &mut rng)
+                        field_random_arm(cfg, pose, &mut rng)
                     };
-                    b.push_field(
-                        format!("{name}-d{day}-negative-{k:03}"),
-                        day,
-                        tone,
-                        arm,
-                        None,
-                    );
+                    b.push_negative(day, k, arm);
                 }
             }
         }
     }
-    let _ = b.cfg;
     Ok(b.out)
 }
 

@@ -290,7 +290,7 @@ pub fn link_response(cfg: &SimConfig, freq_hz: f64) -> Complex64 {
         }
         h * Complex64::from_polar(1.0, -TAU * f * cfg.link.group_delay_s)
     };
-    let n = raw(crate::config::PAPER_CARRIER_HZ).norm();
+    let n = raw(lsw_core::PAPER_CARRIER_HZ).norm();
     if n > 0.0 {
         raw(freq_hz) / n
     } else {

@@ -3,8 +3,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use lsw_hw::{Dataset, Recorder};
-use lsw_sim::scenario::{human_approach, stick_approach};
-use lsw_sim::spec::Excitation;
+use lsw_sim::Excitation;
+use lsw_sim::{human_approach, stick_approach};
 use lsw_sim::{
     scenario_trials, write_dataset, Scenario, ScenarioOptions, SimConfig, SimError, SimRecorder,
     Simulator, TrialSpec,

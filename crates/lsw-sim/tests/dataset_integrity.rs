@@ -9,13 +9,13 @@ use std::error::Error as _;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use lsw_hw::dataset::{validate_track, MANIFEST_FILE};
+use lsw_hw::{validate_track, MANIFEST_FILE};
 use lsw_hw::{Dataset, HwError};
-use lsw_sim::dataset::{track_points, SIMULATION_FILE};
 use lsw_sim::{
     scenario_trials, write_dataset, write_specs, Scenario, ScenarioOptions, SimConfig, SimError,
     Simulator, TrialSpec,
 };
+use lsw_sim::{track_points, SIMULATION_FILE};
 
 fn fresh_dir(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))

@@ -6,7 +6,8 @@
 mod common;
 
 use common::*;
-use lsw_sim::arm::{ArmMotion, ArmPlan, Keyframe};
+use lsw_core::ArmMotion;
+use lsw_sim::arm::{ArmPlan, Keyframe};
 use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, Simulator, TrialSpec};
 
 fn rel_envelope(sim: &Simulator, spec: &TrialSpec) -> (BlockEnvelope, Vec<f64>) {

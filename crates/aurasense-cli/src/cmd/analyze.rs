@@ -257,6 +257,20 @@ pub struct Args {
     #[arg(long, value_name = "OUT.png")]
     pub plot: Option<PathBuf>,
 
+    /// The report's form and the progress bar.
+    #[command(flatten)]
+    pub report: ReportFlags,
+
+    /// Threads (default, or 0: all cores; at most 256): the PSD runs beside the
+    /// envelope when more than one.
+    #[arg(long, value_name = "N", value_parser = util::parse_size)]
+    pub threads: Option<usize>,
+}
+
+/// How `analyze` and `calibrate` report: one JSON object or a summary, and whether
+/// a progress bar shows.
+#[derive(Debug, clap::Args)]
+pub struct ReportFlags {
     /// Print exactly one JSON object on stdout (keys listed under --help) instead of the
     /// summary.
     #[arg(long)]
@@ -265,11 +279,6 @@ pub struct Args {
     /// No progress bar (it is also hidden when stderr is not a terminal).
     #[arg(long)]
     pub no_progress: bool,
-
-    /// Threads (default, or 0: all cores; at most 256): the PSD runs beside the
-    /// envelope when more than one.
-    #[arg(long, value_name = "N", value_parser = util::parse_size)]
-    pub threads: Option<usize>,
 }
 
 /// The JSON report of `aurasense analyze --json` (see the module docs).
@@ -472,7 +481,7 @@ pub fn run(args: Args) -> Result<()> {
         cusum_directions: directions,
         plot: args.plot.as_ref().map(|p| p.display().to_string()),
     };
-    print_report(args.json, &report, summary)
+    print_report(args.report.json, &report, summary)
 }
 
 /// The index of the first of the increasing `times` at or after `t0` (`times.len()`
@@ -662,7 +671,7 @@ fn envelope_pass(x: &[f32], fs: u32, args: &Args, skip_n: usize) -> Result<Envel
     let dec_factor = ((fs_f / SCALOGRAM_RATE_HZ).round() as usize).max(1);
 
     let n_chunks = x.len().div_ceil(CHUNK) as u64;
-    let pb = util::progress(n_chunks, "analyze", args.no_progress);
+    let pb = util::progress(n_chunks, "analyze", args.report.no_progress);
     let mut bpbuf = vec![0.0_f32; CHUNK];
     let mut env = vec![0.0_f32; CHUNK];
     let mut phase = vec![0.0_f32; CHUNK];

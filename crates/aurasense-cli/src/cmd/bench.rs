@@ -87,7 +87,7 @@ pub fn flops_per_window(cfg: &CnnConfig) -> Result<f64> {
         flops += 2.0 * (*l_out * cfg.channels * c_in * cfg.kernel) as f64;
         c_in = cfg.channels;
     }
-    flops += 2.0 * (cfg.head_inputs()? * lsw_nn::weights::N_CLASSES) as f64;
+    flops += 2.0 * (cfg.head_inputs()? * lsw_nn::N_CLASSES) as f64;
     Ok(flops)
 }
 

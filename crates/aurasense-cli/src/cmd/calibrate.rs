@@ -63,6 +63,7 @@ use lsw_dsp::spectra::{select_carrier, welch, Spectrum, WelchConfig, DEFAULT_CAR
 use plotters::prelude::*;
 use serde::Serialize;
 
+use super::analyze::ReportFlags;
 use super::wav_common::{
     check_flag, check_png_path, draw_err, file_label, in_parallel, median, min_max, padded,
     print_report, read_recording, write_png, Png,
@@ -164,14 +165,9 @@ pub struct Args {
     #[arg(long, value_name = "OUT.json")]
     pub watchdog_out: Option<PathBuf>,
 
-    /// Print exactly one JSON object on stdout (keys listed under --help) instead of the
-    /// summary.
-    #[arg(long)]
-    pub json: bool,
-
-    /// No progress bar (it is also hidden when stderr is not a terminal).
-    #[arg(long)]
-    pub no_progress: bool,
+    /// The report's form and the progress bar.
+    #[command(flatten)]
+    pub report: ReportFlags,
 
     /// Threads (default, or 0: all cores; at most 256): the two PSDs run in parallel
     /// when more than one.
@@ -296,7 +292,7 @@ pub fn run(args: Args) -> Result<()> {
         segment_len: args.segment,
         overlap: args.segment / 2,
     };
-    let pb = util::progress(2, "calibrate", args.no_progress);
+    let pb = util::progress(2, "calibrate", args.report.no_progress);
     let psd = |x: &[f32], what: &str| {
         let r = welch(x, &cfg).with_context(|| format!("{what}: Welch PSD"));
         pb.inc(1);
@@ -364,7 +360,7 @@ pub fn run(args: Args) -> Result<()> {
         .map(|(k, v)| cand(k, v))
         .collect::<Vec<_>>();
     let paper = s_psd
-        .nearest_bin(lsw_dsp::PAPER_CARRIER_HZ)
+        .nearest_bin(lsw_core::PAPER_CARRIER_HZ)
         .and_then(|k| snr.iter().find(|p| p.0 == k))
         .map(|&(k, v)| cand(k, v));
     let band_max_response = in_band
@@ -422,7 +418,7 @@ pub fn run(args: Args) -> Result<()> {
         paper_carrier: paper,
         plot: args.plot.as_ref().map(|p| p.display().to_string()),
     };
-    print_report(args.json, &report, summary)
+    print_report(args.report.json, &report, summary)
 }
 
 /// The watchdog from the `--healthy` recordings at `carrier_hz`.

@@ -11,9 +11,10 @@ use lsw_runtime::{
 
 use crate::util;
 
-/// Options of `aurasense detect`.
+/// The recording and the model that `detect` and `score` read, and the CNN's
+/// forward pass.
 #[derive(Debug, clap::Args)]
-pub struct Args {
+pub struct Input {
     /// The recording (mono WAV at the model's sample rate).
     #[arg(value_name = "REC.wav")]
     pub recording: PathBuf,
@@ -24,9 +25,22 @@ pub struct Args {
     /// `int8.json`, see `aurasense quantize`).
     #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
     pub precision: Precision,
-    /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
-    #[arg(long)]
-    pub threshold: Option<f64>,
+}
+
+impl Input {
+    /// The pipeline settings for `model`: blocks of 32 windows, this forward pass.
+    pub fn pipeline_config(&self, model: &Model) -> PipelineConfig {
+        PipelineConfig {
+            block_len: 32 * model.config().window,
+            precision: self.precision,
+            ..PipelineConfig::default()
+        }
+    }
+}
+
+/// How `detect` and `score` run: the CNN's threads and the progress bar.
+#[derive(Debug, clap::Args)]
+pub struct Running {
     /// CPU threads of the CNN, 0..=256 (default, or 0: all cores).
     #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub threads: Option<usize>,
@@ -35,29 +49,39 @@ pub struct Args {
     pub no_progress: bool,
 }
 
+/// Options of `aurasense detect`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The recording, the model and the forward pass.
+    #[command(flatten)]
+    pub input: Input,
+    /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// Threads and progress bar.
+    #[command(flatten)]
+    pub running: Running,
+}
+
 /// Runs `aurasense detect`.
 pub fn run(a: Args) -> Result<()> {
-    let threads = util::threads(a.threads)?;
+    let threads = util::threads(a.running.threads)?;
     if let Some(t) = a.threshold {
         util::check_number("--threshold", t, 0.0, 1.0, "")?;
     }
     lsw_nn::set_cpu_threads(threads);
-    let mut model = Model::load(&a.model)?;
+    let mut model = Model::load(&a.input.model)?;
     if let Some(t) = a.threshold {
         model = model.with_threshold(t, ThresholdSource::Given)?;
     }
-    let rec = lsw_hw::WavRecorder::open(&a.recording, None)
-        .with_context(|| format!("cannot open {}", a.recording.display()))?;
+    let recording = &a.input.recording;
+    let rec = lsw_hw::WavRecorder::open(recording, None)
+        .with_context(|| format!("cannot open {}", recording.display()))?;
     // a file: the watchdog's wall-clock checks would measure this machine's load
-    let cfg = PipelineConfig {
-        block_len: 32 * model.config().window,
-        precision: a.precision,
-        ..PipelineConfig::default()
-    }
-    .for_files(&model);
-    let bar = util::progress(rec.len(), "detecting", a.no_progress);
+    let cfg = a.input.pipeline_config(&model).for_files(&model);
+    let bar = util::progress(rec.len(), "detecting", a.running.no_progress);
     let mut p = Pipeline::new(rec, &model, &cfg, NullSink)
-        .with_context(|| format!("cannot run {}", a.recording.display()))?;
+        .with_context(|| format!("cannot run {}", recording.display()))?;
     let mut out = JsonLines::new(std::io::stdout().lock());
     let mut write_err = None;
     let mut on_output = |o: Output<'_>| {
@@ -69,7 +93,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     while !p
         .step(&mut on_output)
-        .with_context(|| format!("cannot process {}", a.recording.display()))?
+        .with_context(|| format!("cannot process {}", recording.display()))?
         .is_end()
     {
         bar.set_position(p.stats().samples);
@@ -82,7 +106,7 @@ pub fn run(a: Args) -> Result<()> {
     if stats.windows == 0 {
         bail!(
             "cannot process {}: {} samples gave no window score: nothing was monitored",
-            a.recording.display(),
+            recording.display(),
             stats.samples
         );
     }

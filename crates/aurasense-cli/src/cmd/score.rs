@@ -5,61 +5,49 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use lsw_runtime::{offline, Model, PipelineConfig, Precision};
+use lsw_runtime::{offline, Model};
 
+use super::detect::{Input, Running};
 use crate::util;
 
 /// Options of `aurasense score`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The recording (mono WAV at the model's sample rate).
-    #[arg(value_name = "REC.wav")]
-    pub recording: PathBuf,
-    /// The model folder.
-    #[arg(long, value_name = "MODEL_DIR")]
-    pub model: PathBuf,
-    /// The CNN's forward pass: `f32` (default) or `int8` (needs the model's
-    /// `int8.json`, see `aurasense quantize`).
-    #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
-    pub precision: Precision,
+    /// The recording, the model and the forward pass.
+    #[command(flatten)]
+    pub input: Input,
     /// The CSV to write (via a temporary sibling renamed into place; never the
     /// recording or a file of the model).
     #[arg(long, value_name = "S.csv")]
     pub out: PathBuf,
-    /// CPU threads of the CNN, 0..=256 (default, or 0: all cores).
-    #[arg(long, value_name = "N", value_parser = util::parse_size)]
-    pub threads: Option<usize>,
-    /// Hide the progress bar.
-    #[arg(long)]
-    pub no_progress: bool,
+    /// Threads and progress bar.
+    #[command(flatten)]
+    pub running: Running,
 }
 
 /// Runs `aurasense score`.
 pub fn run(a: Args) -> Result<()> {
-    let threads = util::threads(a.threads)?;
-    let mut inputs = vec![("the recording", a.recording.as_path())];
-    let model_files = util::folder_files(&a.model);
+    let threads = util::threads(a.running.threads)?;
+    let recording = &a.input.recording;
+    let mut inputs = vec![("the recording", recording.as_path())];
+    let model_files = util::folder_files(&a.input.model);
     inputs.extend(model_files.iter().map(|f| ("--model", f.as_path())));
     util::check_not_input("--out", &a.out, &inputs)?;
     util::check_out_parent("--out", &a.out)?;
     lsw_nn::set_cpu_threads(threads);
-    let model = Model::load(&a.model)?;
-    let cfg = PipelineConfig {
-        block_len: 32 * model.config().window,
-        precision: a.precision,
-        ..PipelineConfig::default()
-    };
-    let bar = util::progress(0, "scoring", a.no_progress);
-    let run = offline::run_wav_with_progress(&a.recording, &model, &cfg, &mut |done, total| {
+    let model = Model::load(&a.input.model)?;
+    let cfg = a.input.pipeline_config(&model);
+    let bar = util::progress(0, "scoring", a.running.no_progress);
+    let run = offline::run_wav_with_progress(recording, &model, &cfg, &mut |done, total| {
         bar.set_length(total);
         bar.set_position(done);
     })
-    .with_context(|| format!("cannot score {}", a.recording.display()))?;
+    .with_context(|| format!("cannot score {}", recording.display()))?;
     bar.finish_and_clear();
     if run.windows.is_empty() {
         bail!(
             "cannot score {}: {} samples gave no window score: nothing was processed",
-            a.recording.display(),
+            recording.display(),
             run.stats.samples
         );
     }
@@ -74,7 +62,7 @@ pub fn run(a: Args) -> Result<()> {
     eprintln!(
         "score: {} windows of {} written to {}",
         run.windows.len(),
-        a.recording.display(),
+        recording.display(),
         a.out.display()
     );
     Ok(())

@@ -32,9 +32,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use lsw_hw::dataset::{DatasetWriter, MANIFEST_FILE};
-use lsw_sim::dataset::{recording_meta, track_points, SIMULATION_FILE};
+use lsw_hw::{DatasetWriter, MANIFEST_FILE};
 use lsw_sim::TrialSpec;
+use lsw_sim::{recording_meta, track_points, SIMULATION_FILE};
 use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, SimRecording, Simulator};
 use serde::Serialize;
 

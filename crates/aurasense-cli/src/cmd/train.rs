@@ -19,12 +19,13 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use lsw_core::Class;
 use lsw_detect::{EvalConfig, Intermediate, Roc, TrialScores};
 use lsw_dsp::envelope::AnalyticMode;
 use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
 use lsw_nn::{
-    split_validation, Class, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence,
-    LrSchedule, Normalisation, Preset, TrainConfig, Trainer,
+    split_validation, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence, LrSchedule,
+    Normalisation, Preset, TrainConfig, Trainer,
 };
 use lsw_runtime::{offline, DetectorInfo, Model, PipelineConfig, ThresholdSource};
 
@@ -550,7 +551,8 @@ pub fn run(a: Args) -> Result<()> {
         ),
     );
     let t_fit = Instant::now();
-    let rep = trainer.fit(&train, &val, None)?;
+    let mut bars = util::EpochBars::new(a.no_progress);
+    let rep = trainer.fit_with_progress(&train, &val, None, &mut bars)?;
     let fit_s = t_fit.elapsed().as_secs_f64();
     drop((train, val));
     let meta = trainer.meta().clone();

@@ -49,10 +49,10 @@
 //! # }
 //! ```
 
-pub mod int8;
+mod int8;
 mod qgemm;
 
-pub use int8::{Int8Calibration, Int8Engine, Int8Workspace};
+pub use int8::{Int8Calibration, Int8Engine, Int8Workspace, TUNING_WINDOWS};
 pub use qgemm::{qgemm, Kernel, PackedB};
 
 use std::sync::Arc;
@@ -533,5 +533,5 @@ pub(crate) fn check_forward(a: ForwardArgs, input: &[f32], out: &[f32]) -> Resul
     }
     check_len("input", a.batch.saturating_mul(a.window_len), input.len())?;
     check_len("out", a.batch, out.len())?;
-    check_finite("input", input)
+    Ok(check_finite("input", input)?)
 }
