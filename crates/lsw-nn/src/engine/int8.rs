@@ -34,7 +34,9 @@
 //! per layer on a strided view; one thread runs a batch window by window (measured
 //! faster than one GEMM over the batch: each layer's working set stays in the L2
 //! cache), `threads > 1` runs the whole batch as one GEMM per layer, its column panels
-//! split between the engine's rayon pool. Every buffer lives in the [`Int8Workspace`] (with 64 bytes of
+//! split between the engine's rayon pool when the layer is big enough to pay for the
+//! second thread's wake-up (about 200 us of single-thread work: at batch 1 with AMX no
+//! layer of the paper network is, and the batch runs on one thread). Every buffer lives in the [`Int8Workspace`] (with 64 bytes of
 //! slack so that every GEMM row takes the SIMD path): [`Int8Engine::forward`] allocates
 //! nothing itself (rayon's spawned jobs aside, with `threads > 1`).
 //!
@@ -689,6 +691,9 @@ impl Int8Engine {
             let cout = layer.cout;
             let dst = &mut ws.dst[..m * cout];
             let (head, tail) = ws.acts.split_at_mut(i + 1);
+            // Split only a GEMM big enough for the second thread to pay for its wake-up.
+            let macs = m.saturating_mul(layer.w.kdim()).saturating_mul(layer.w.n());
+            let layer_pool = pool.filter(|_| macs >= self.kernel.split_min_macs());
             qgemm(
                 self.kernel,
                 &head[i],
@@ -696,7 +701,7 @@ impl Int8Engine {
                 layer.stride * layer.cin,
                 &layer.w,
                 dst,
-                pool,
+                layer_pool,
             )?;
             let mpw = layer.m_per_window();
             if i + 1 < n_layers {

@@ -143,6 +143,24 @@ impl Kernel {
         }
     }
 
+    /// The fewest multiply-adds for which the int8 engine splits one layer's GEMM over
+    /// its threads: about 200 us of this kernel's single-thread work, at the measured
+    /// single-thread rates of the paper network's layers (`benches/int8.rs`, group
+    /// `qgemm_paper_layers`: AMX about 0.9 T, VNNI 0.22 T multiply-adds per second, AVX2
+    /// about half of VNNI, portable a few G). Splitting every layer over 4 M
+    /// multiply-adds made the paper network's 2-thread AMX pass at batch 1 slower than
+    /// one thread on this pool's 2-core Xeon (0.69-0.78 ms against 0.41 ms,
+    /// `aurasense bench --precision int8 --threads 2`); with these limits no layer is
+    /// split there and the two agree (docs/benchmarks.md).
+    pub(crate) fn split_min_macs(self) -> usize {
+        match self {
+            Kernel::Amx => 1 << 28,
+            Kernel::Avx512Vnni => 1 << 26,
+            Kernel::Avx2 => 1 << 25,
+            Kernel::Portable => PAR_MIN_MACS,
+        }
+    }
+
     /// Bytes of each `A` row (from its start) that the kernel reads for `kdim`.
     fn row_span(self, kdim: usize) -> usize {
         match self {
