@@ -67,7 +67,7 @@ use faer::{Accum, MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
 use super::qgemm::{dequantise_relu, qgemm, requantise_u8, Kernel, PackedB};
-use super::{ConvLayer, Engine, EngineConfig};
+use super::{Engine, EngineConfig, Shape};
 use crate::error::{check_finite, check_len, NnError, Result};
 
 /// Bytes after every `u8` activation buffer, so that the SIMD kernels' reads past the
@@ -193,30 +193,41 @@ impl Int8Calibration {
         )?;
         check_finite("windows", windows)?;
         let layers = &engine.layers;
-        let mut bufs: Vec<Vec<f32>> = layers.iter().map(|l| vec![0.0; l.input_len(1)]).collect();
-        let dst_len = layers.iter().map(|l| l.l_out * l.cout).max().unwrap_or(0);
+        let mut bufs: Vec<Vec<f32>> = layers
+            .iter()
+            .map(|l| vec![0.0; l.shape.input_len(1)])
+            .collect();
+        let dst_len = layers
+            .iter()
+            .map(|l| l.shape.l_out * l.shape.cout)
+            .max()
+            .unwrap_or(0);
         let mut dst = vec![0.0f32; dst_len];
         let mut max = vec![0.0f32; layers.len()];
         for win in windows.chunks_exact(engine.window_len()) {
             if let (Some(first), Some(m0)) = (layers.first(), max.first_mut()) {
                 let a0 = &mut bufs[0];
                 for t in 0..engine.window {
-                    for c in 0..first.cin {
+                    for c in 0..first.shape.cin {
                         let v = win[c * engine.window + t];
-                        a0[(first.padding + t) * first.cin + c] = v;
+                        a0[(first.shape.padding + t) * first.shape.cin + c] = v;
                         *m0 = m0.max(v.abs());
                     }
                 }
             }
             for (i, layer) in layers.iter().enumerate() {
-                let (m, kc, cout) = (layer.l_out, layer.kernel * layer.cin, layer.cout);
+                let (m, kc, cout) = (
+                    layer.shape.l_out,
+                    layer.shape.kernel * layer.shape.cin,
+                    layer.shape.cout,
+                );
                 let d = &mut dst[..m * cout];
                 {
                     let a = MatRef::from_row_major_slice_with_stride(
                         &bufs[i],
                         m,
                         kc,
-                        layer.stride * layer.cin,
+                        layer.shape.stride * layer.shape.cin,
                     );
                     let w = MatRef::from_row_major_slice(&layer.w, kc, cout);
                     let dm = MatMut::from_row_major_slice_mut(d, m, cout);
@@ -228,7 +239,7 @@ impl Int8Calibration {
                 let nb = &mut bufs[i + 1];
                 let mut mx = max[i + 1];
                 for (t, row) in d.chunks_exact(cout).enumerate() {
-                    let start = (next.padding + t) * cout;
+                    let start = (next.shape.padding + t) * cout;
                     for ((o, &s), &bias) in
                         nb[start..start + cout].iter_mut().zip(row).zip(&layer.b)
                     {
@@ -247,7 +258,7 @@ impl Int8Calibration {
             windows: n_windows,
             in_channels: engine.in_channels,
             window: engine.window,
-            layer_inputs: layers.iter().map(|l| l.cin).collect(),
+            layer_inputs: layers.iter().map(|l| l.shape.cin).collect(),
             input_range: range,
         })
     }
@@ -341,7 +352,7 @@ impl Int8Calibration {
 
     /// Check that this calibration was made for `engine`'s network.
     fn check_matches(&self, engine: &Engine) -> Result<()> {
-        let shape: Vec<usize> = engine.layers.iter().map(|l| l.cin).collect();
+        let shape: Vec<usize> = engine.layers.iter().map(|l| l.shape.cin).collect();
         self.check_shape(engine.in_channels, engine.window, &shape)
     }
 
@@ -382,14 +393,7 @@ impl Int8Calibration {
 /// One quantised convolution block.
 #[derive(Debug, Clone)]
 struct QLayer {
-    cin: usize,
-    cout: usize,
-    kernel: usize,
-    stride: usize,
-    padding: usize,
-    l_in: usize,
-    l_out: usize,
-    rows: usize,
+    shape: Shape,
     /// The `s8` weights `[kernel * cin, cout]`, packed.
     w: PackedB,
     /// `zero_point * sum_k q_w[k, o]`, subtracted from the accumulators.
@@ -401,17 +405,9 @@ struct QLayer {
 }
 
 impl QLayer {
-    fn m_per_window(&self) -> usize {
-        self.rows / self.stride
-    }
-
-    fn m_rows(&self, batch: usize) -> usize {
-        batch.saturating_sub(1) * self.m_per_window() + self.l_out
-    }
-
     /// The padded `u8` input for `batch` windows, with the SIMD slack.
     fn input_len(&self, batch: usize) -> usize {
-        (batch * self.rows + self.kernel.saturating_sub(self.stride)) * self.cin + SLACK
+        self.shape.input_len(batch) + SLACK
     }
 }
 
@@ -435,19 +431,13 @@ pub struct Int8Engine {
 #[derive(Debug, Clone)]
 pub struct Int8Workspace {
     max_batch: usize,
-    geometry: Vec<[usize; 7]>,
+    geometry: Vec<Shape>,
     /// Per layer: its zero-padded `u8` input (layer 1 padded with its zero point 128).
     acts: Vec<Vec<u8>>,
     /// The head's f32 input `[batch][l_last][channels]`.
     head: Vec<f32>,
     /// The current layer's accumulators `[m_rows][cout]`.
     dst: Vec<i32>,
-}
-
-fn geometry(layers: &[QLayer]) -> impl Iterator<Item = [usize; 7]> + '_ {
-    layers
-        .iter()
-        .map(|l| [l.cin, l.cout, l.l_in, l.rows, l.kernel, l.stride, l.padding])
 }
 
 impl Int8Workspace {
@@ -466,12 +456,12 @@ impl Int8Workspace {
         let dst_len = engine
             .layers
             .iter()
-            .map(|l| l.m_rows(max_batch) * l.cout)
+            .map(|l| l.shape.m_rows(max_batch) * l.shape.cout)
             .max()
             .unwrap_or(0);
         Self {
             max_batch,
-            geometry: geometry(&engine.layers).collect(),
+            geometry: engine.layers.iter().map(|l| l.shape).collect(),
             acts,
             head: vec![0.0; max_batch * engine.head_w.len() / 2],
             dst: vec![0; dst_len],
@@ -537,18 +527,9 @@ impl Int8Engine {
         let n_layers = engine.layers.len();
         let mut layers = Vec::with_capacity(n_layers);
         for (i, l) in engine.layers.iter().enumerate() {
-            let ConvLayer {
-                cin,
-                cout,
-                kernel: k,
-                stride,
-                padding,
-                l_in,
-                l_out,
-                rows,
-                ..
-            } = *l;
-            let kdim = k * cin;
+            let shape = l.shape;
+            let (cin, cout) = (shape.cin, shape.cout);
+            let kdim = shape.kernel * cin;
             let (q, sw) = quantise_weights(&l.w, kdim, cout);
             let w = PackedB::new(&q, kdim, cout)?;
             let zero = if i == 0 { i32::from(ZERO_POINT_IN) } else { 0 };
@@ -558,14 +539,7 @@ impl Int8Engine {
             let mult = sw.iter().map(|&s| s_in * s / s_next).collect();
             let add = l.b.iter().map(|&b| b / s_next).collect();
             layers.push(QLayer {
-                cin,
-                cout,
-                kernel: k,
-                stride,
-                padding,
-                l_in,
-                l_out,
-                rows,
+                shape,
                 w,
                 comp,
                 mult,
@@ -639,7 +613,11 @@ impl Int8Engine {
                 batch,
                 max_batch: ws.max_batch,
                 workspace_matches: ws.acts.len() == self.layers.len()
-                    && geometry(&self.layers).eq(ws.geometry.iter().copied()),
+                    && self
+                        .layers
+                        .iter()
+                        .map(|l| l.shape)
+                        .eq(ws.geometry.iter().copied()),
                 window_len: self.window_len(),
             },
             input,
@@ -672,10 +650,10 @@ impl Int8Engine {
         // Layer 1's input: q = clamp(round(x / s), -128, 127) + 128, time-major.
         if let Some(first) = self.layers.first() {
             let a0 = &mut ws.acts[0];
-            let cin = first.cin;
+            let cin = first.shape.cin;
             let inv = self.in_inv_scale;
             for (b, win) in input.chunks_exact(self.window_len()).enumerate() {
-                let base = (b * first.rows + first.padding) * cin;
+                let base = (b * first.shape.rows + first.shape.padding) * cin;
                 for (c, chan) in win.chunks_exact(self.window).enumerate() {
                     for (t, &v) in chan.iter().enumerate() {
                         let q = (v * inv + 128.0).clamp(0.0, 255.0) + 0.5;
@@ -687,8 +665,8 @@ impl Int8Engine {
         let pool = self.pool.as_deref();
         let n_layers = self.layers.len();
         for (i, layer) in self.layers.iter().enumerate() {
-            let m = layer.m_rows(batch);
-            let cout = layer.cout;
+            let m = layer.shape.m_rows(batch);
+            let cout = layer.shape.cout;
             let dst = &mut ws.dst[..m * cout];
             let (head, tail) = ws.acts.split_at_mut(i + 1);
             // Split only a GEMM big enough for the second thread to pay for its wake-up.
@@ -698,19 +676,19 @@ impl Int8Engine {
                 self.kernel,
                 &head[i],
                 m,
-                layer.stride * layer.cin,
+                layer.shape.stride * layer.shape.cin,
                 &layer.w,
                 dst,
                 layer_pool,
             )?;
-            let mpw = layer.m_per_window();
+            let mpw = layer.shape.m_per_window();
             if i + 1 < n_layers {
                 let next = &self.layers[i + 1];
                 let buf = &mut tail[0];
                 for b in 0..batch {
-                    let src = &dst[b * mpw * cout..(b * mpw + layer.l_out) * cout];
-                    let start = (b * next.rows + next.padding) * cout;
-                    let out_rows = &mut buf[start..start + layer.l_out * cout];
+                    let src = &dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
+                    let start = (b * next.shape.rows + next.shape.padding) * cout;
+                    let out_rows = &mut buf[start..start + layer.shape.l_out * cout];
                     for (drow, srow) in out_rows.chunks_exact_mut(cout).zip(src.chunks_exact(cout))
                     {
                         requantise_u8(srow, &layer.comp, &layer.mult, &layer.add, drow);
@@ -718,9 +696,9 @@ impl Int8Engine {
                 }
             } else {
                 for b in 0..batch {
-                    let src = &dst[b * mpw * cout..(b * mpw + layer.l_out) * cout];
-                    let start = b * layer.l_out * cout;
-                    let out_rows = &mut ws.head[start..start + layer.l_out * cout];
+                    let src = &dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
+                    let start = b * layer.shape.l_out * cout;
+                    let out_rows = &mut ws.head[start..start + layer.shape.l_out * cout];
                     for (drow, srow) in out_rows.chunks_exact_mut(cout).zip(src.chunks_exact(cout))
                     {
                         dequantise_relu(srow, &layer.comp, &layer.mult, &layer.add, drow);

@@ -122,9 +122,9 @@ impl Default for EngineConfig {
     }
 }
 
-/// One folded convolution block (`conv + batch norm`, then ReLU).
-#[derive(Debug, Clone)]
-struct ConvLayer {
+/// The geometry of one convolution block, the same for the f32 and the int8 layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Shape {
     cin: usize,
     cout: usize,
     kernel: usize,
@@ -135,13 +135,9 @@ struct ConvLayer {
     /// Rows per window in this layer's padded input buffer: `l_in + 2 padding` rounded
     /// up to a multiple of `stride`.
     rows: usize,
-    /// `[kernel * cin, cout]` row-major: `w[(k * cin + c) * cout + o] = w'[o, c, k]`.
-    w: Vec<f32>,
-    /// `[cout]`, the folded bias.
-    b: Vec<f32>,
 }
 
-impl ConvLayer {
+impl Shape {
     /// GEMM rows per window (`rows / stride`), of which the first `l_out` are kept.
     fn m_per_window(&self) -> usize {
         self.rows / self.stride
@@ -152,11 +148,21 @@ impl ConvLayer {
         batch.saturating_sub(1) * self.m_per_window() + self.l_out
     }
 
-    /// Length of the padded input buffer for `batch` windows: `batch * rows` plus slack
+    /// Values of the padded input buffer for `batch` windows: `batch * rows` plus slack
     /// so that the strided im2col view of the last row stays inside.
     fn input_len(&self, batch: usize) -> usize {
         (batch * self.rows + self.kernel.saturating_sub(self.stride)) * self.cin
     }
+}
+
+/// One folded convolution block (`conv + batch norm`, then ReLU).
+#[derive(Debug, Clone)]
+struct ConvLayer {
+    shape: Shape,
+    /// `[kernel * cin, cout]` row-major: `w[(k * cin + c) * cout + o] = w'[o, c, k]`.
+    w: Vec<f32>,
+    /// `[cout]`, the folded bias.
+    b: Vec<f32>,
 }
 
 /// The CNN's eval-mode forward pass on plain f32 buffers, batch norm folded.
@@ -176,20 +182,14 @@ pub struct Engine {
 #[derive(Debug, Clone)]
 pub struct Workspace {
     max_batch: usize,
-    /// The geometry it was made for: `(cin, cout, l_in, rows, kernel, stride, padding)`
+    /// The geometry it was made for
     /// per layer.
-    geometry: Vec<[usize; 7]>,
+    geometry: Vec<Shape>,
     /// Per layer: its zero-padded, time-major input; the last entry is the head's input
     /// `[batch][l_last][channels]`.
     acts: Vec<Vec<f32>>,
     /// GEMM output of the current layer, `[m_rows][cout]`.
     dst: Vec<f32>,
-}
-
-fn geometry(layers: &[ConvLayer]) -> impl Iterator<Item = [usize; 7]> + '_ {
-    layers
-        .iter()
-        .map(|l| [l.cin, l.cout, l.l_in, l.rows, l.kernel, l.stride, l.padding])
 }
 
 impl Workspace {
@@ -199,18 +199,18 @@ impl Workspace {
         let mut acts: Vec<Vec<f32>> = engine
             .layers
             .iter()
-            .map(|l| vec![0.0; l.input_len(max_batch)])
+            .map(|l| vec![0.0; l.shape.input_len(max_batch)])
             .collect();
         let dst_len = engine
             .layers
             .iter()
-            .map(|l| l.m_rows(max_batch) * l.cout)
+            .map(|l| l.shape.m_rows(max_batch) * l.shape.cout)
             .max()
             .unwrap_or(0);
         acts.push(vec![0.0; max_batch * engine.head_w.len() / N_CLASSES]);
         Self {
             max_batch,
-            geometry: geometry(&engine.layers).collect(),
+            geometry: engine.layers.iter().map(|l| l.shape).collect(),
             acts,
             dst: vec![0.0; dst_len],
         }
@@ -296,14 +296,16 @@ impl Engine {
                 .collect();
             let padded = l_in + 2 * padding;
             layers.push(ConvLayer {
-                cin,
-                cout: ch,
-                kernel,
-                stride,
-                padding,
-                l_in,
-                l_out,
-                rows: padded.div_ceil(stride) * stride,
+                shape: Shape {
+                    cin,
+                    cout: ch,
+                    kernel,
+                    stride,
+                    padding,
+                    l_in,
+                    l_out,
+                    rows: padded.div_ceil(stride) * stride,
+                },
                 w: wf,
                 b: bf,
             });
@@ -387,7 +389,11 @@ impl Engine {
                 batch,
                 max_batch: ws.max_batch,
                 workspace_matches: ws.acts.len() == self.layers.len() + 1
-                    && geometry(&self.layers).eq(ws.geometry.iter().copied()),
+                    && self
+                        .layers
+                        .iter()
+                        .map(|l| l.shape)
+                        .eq(ws.geometry.iter().copied()),
                 window_len: self.window_len(),
             },
             input,
@@ -414,9 +420,9 @@ impl Engine {
         // Input [b][c][t] -> time-major padded rows of layer 1 (padding rows stay zero).
         if let Some(first) = self.layers.first() {
             let a0 = &mut ws.acts[0];
-            let cin = first.cin;
+            let cin = first.shape.cin;
             for (b, win) in input.chunks_exact(self.window_len()).enumerate() {
-                let base = (b * first.rows + first.padding) * cin;
+                let base = (b * first.shape.rows + first.shape.padding) * cin;
                 for (c, chan) in win.chunks_exact(self.window).enumerate() {
                     for (t, &v) in chan.iter().enumerate() {
                         a0[base + t * cin + c] = v;
@@ -431,13 +437,18 @@ impl Engine {
             Par::Seq
         };
         for (i, layer) in self.layers.iter().enumerate() {
-            let m = layer.m_rows(batch);
-            let kc = layer.kernel * layer.cin;
-            let cout = layer.cout;
+            let m = layer.shape.m_rows(batch);
+            let kc = layer.shape.kernel * layer.shape.cin;
+            let cout = layer.shape.cout;
             let (head, tail) = ws.acts.split_at_mut(i + 1);
-            let src = &head[i][..layer.input_len(batch)];
+            let src = &head[i][..layer.shape.input_len(batch)];
             let dst = &mut ws.dst[..m * cout];
-            let a = MatRef::from_row_major_slice_with_stride(src, m, kc, layer.stride * layer.cin);
+            let a = MatRef::from_row_major_slice_with_stride(
+                src,
+                m,
+                kc,
+                layer.shape.stride * layer.shape.cin,
+            );
             let w = MatRef::from_row_major_slice(&layer.w, kc, cout);
             let d = MatMut::from_row_major_slice_mut(dst, m, cout);
             match &self.pool {
@@ -446,15 +457,15 @@ impl Engine {
             }
             // Epilogue: bias + ReLU into the next layer's padded input (or the head's).
             let (next_rows, next_pad) = match self.layers.get(i + 1) {
-                Some(n) => (n.rows, n.padding),
-                None => (layer.l_out, 0),
+                Some(n) => (n.shape.rows, n.shape.padding),
+                None => (layer.shape.l_out, 0),
             };
             let next = &mut tail[0];
-            let mpw = layer.m_per_window();
+            let mpw = layer.shape.m_per_window();
             for b in 0..batch {
-                let src_rows = &ws.dst[b * mpw * cout..(b * mpw + layer.l_out) * cout];
+                let src_rows = &ws.dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
                 let start = (b * next_rows + next_pad) * cout;
-                let dst_rows = &mut next[start..start + layer.l_out * cout];
+                let dst_rows = &mut next[start..start + layer.shape.l_out * cout];
                 for (drow, srow) in dst_rows
                     .chunks_exact_mut(cout)
                     .zip(src_rows.chunks_exact(cout))
