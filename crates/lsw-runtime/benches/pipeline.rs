@@ -28,6 +28,9 @@ use lsw_runtime::{
     ThresholdSource,
 };
 
+#[path = "../tests/common/signal.rs"]
+mod signal;
+
 const FS: u32 = 96_000;
 const CARRIER: f64 = 19_000.0;
 /// 0.01 s.
@@ -55,22 +58,9 @@ fn model() -> Model {
     m.with_int8(q).unwrap()
 }
 
-/// The carrier with a slow amplitude and phase swing and a little noise.
+/// The tests' signal (`tests/common/signal.rs`) at 96 kHz and 19 kHz.
 fn signal(n: usize, seed: u64) -> Vec<f32> {
-    let mut state = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
-    (0..n)
-        .map(|i| {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let noise = ((state >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.01;
-            let t = i as f64 / f64::from(FS);
-            let a = 0.3 * (1.0 + 0.05 * (std::f64::consts::TAU * 7.0 * t).sin());
-            let ph =
-                std::f64::consts::TAU * CARRIER * t + 0.2 * (std::f64::consts::TAU * 3.0 * t).sin();
-            (a * ph.cos() + noise) as f32
-        })
-        .collect()
+    signal::wobbling_carrier(n, seed, FS, CARRIER)
 }
 
 fn live_config(precision: Precision) -> PipelineConfig {

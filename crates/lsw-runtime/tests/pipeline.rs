@@ -21,22 +21,9 @@ mod common;
 
 use common::{tiny_model, CARRIER, FS};
 
-/// A carrier with a slow amplitude and phase wobble and a little noise.
+/// The shared test signal at the tests' rate and carrier.
 fn signal(n: usize, seed: u64) -> Vec<f32> {
-    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
-    (0..n)
-        .map(|i| {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let noise = ((state >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.01;
-            let t = i as f64 / f64::from(FS);
-            let a = 0.3 * (1.0 + 0.05 * (std::f64::consts::TAU * 7.0 * t).sin());
-            let ph =
-                std::f64::consts::TAU * CARRIER * t + 0.2 * (std::f64::consts::TAU * 3.0 * t).sin();
-            (a * ph.cos() + noise) as f32
-        })
-        .collect()
+    common::signal::wobbling_carrier(n, seed, FS, CARRIER)
 }
 
 fn config(block_len: usize) -> PipelineConfig {

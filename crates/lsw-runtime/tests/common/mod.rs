@@ -1,6 +1,8 @@
 //! What the lsw-runtime tests share: a tiny CNN model at 9.6 kHz.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
+pub mod signal;
+
 use lsw_detect::DetectorConfig;
 use lsw_dsp::frontend::FrontEndConfig;
 use lsw_nn::{CnnConfig, CnnModel, Device};
