@@ -93,6 +93,8 @@ fn kernels_equal_portable_on_the_paper_layers() {
         (60, 1792, 256, 512, 64),
         (8, 1792, 256, 512, 0),
         (37, 1792, 256, 512, 64),
+        // 2.5 windows of layer 2: over every kernel's split limit, so 2 threads split it
+        (600, 1792, 256, 512, 64),
     ] {
         let (a, w) = random_problem(m as u64, m, kdim, n, lda, slack);
         check_kernels(&a, m, lda, &w, kdim, n, 1);

@@ -669,9 +669,6 @@ impl Int8Engine {
             let cout = layer.shape.cout;
             let dst = &mut ws.dst[..m * cout];
             let (head, tail) = ws.acts.split_at_mut(i + 1);
-            // Split only a GEMM big enough for the second thread to pay for its wake-up.
-            let macs = m.saturating_mul(layer.w.kdim()).saturating_mul(layer.w.n());
-            let layer_pool = pool.filter(|_| macs >= self.kernel.split_min_macs());
             qgemm(
                 self.kernel,
                 &head[i],
@@ -679,7 +676,7 @@ impl Int8Engine {
                 layer.shape.stride * layer.shape.cin,
                 &layer.w,
                 dst,
-                layer_pool,
+                pool,
             )?;
             let mpw = layer.shape.m_per_window();
             if i + 1 < n_layers {

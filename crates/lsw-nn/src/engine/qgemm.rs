@@ -44,8 +44,7 @@ use crate::error::{NnError, Result};
 
 /// Columns per packed panel of `B` (and per microkernel tile of the VNNI kernel).
 pub const NR: usize = 64;
-/// GEMMs of fewer multiply-adds than this run on one thread even with a pool (about
-/// 10 us on the slowest SIMD kernel; a pool's wake-up and join cost microseconds).
+/// The portable kernel's [`Kernel::split_min_macs`].
 const PAR_MIN_MACS: usize = 1 << 22;
 /// `k` values per AMX tile row (the padding unit of `kdim`).
 const KPAD: usize = 64;
@@ -143,8 +142,8 @@ impl Kernel {
         }
     }
 
-    /// The fewest multiply-adds for which the int8 engine splits one layer's GEMM over
-    /// its threads: about 200 us of this kernel's single-thread work, at the measured
+    /// The fewest multiply-adds for which [`qgemm`] splits a GEMM over a pool's threads
+    /// (smaller ones run on the calling thread): about 200 us of this kernel's single-thread work, at the measured
     /// single-thread rates of the paper network's layers (`benches/int8.rs`, group
     /// `qgemm_paper_layers`: AMX about 0.9 T, VNNI 0.22 T multiply-adds per second, AVX2
     /// about half of VNNI, portable a few G). Splitting every layer over 4 M
@@ -269,7 +268,7 @@ impl PackedB {
 /// `C[m, n] = A[m, kdim] * B[kdim, n]` in exact `i32` arithmetic on `kernel`, `A` row `r`
 /// being `a[r * lda..r * lda + kdim]`; on `pool`'s threads when given (the column
 /// panels, or the rows when there are fewer panels than threads, split between them;
-/// GEMMs under 4 M multiply-adds stay on the calling thread).
+/// GEMMs under [`Kernel::split_min_macs`] stay on the calling thread).
 ///
 /// # Errors
 /// [`NnError::InvalidConfig`] for a kernel this machine lacks;
@@ -310,7 +309,7 @@ pub fn qgemm(
     };
     // Small GEMMs stay on the calling thread: waking the pool costs more than it saves.
     let macs = m.saturating_mul(b.kdim).saturating_mul(b.n);
-    let threads = if macs < PAR_MIN_MACS {
+    let threads = if macs < kernel.split_min_macs() {
         1
     } else {
         pool.map_or(1, |p| p.current_num_threads()).max(1)
