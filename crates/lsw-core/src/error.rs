@@ -115,14 +115,6 @@ pub enum ParamError {
         /// The value (NaN or ±inf).
         value: f64,
     },
-    /// The input is too short for the operation.
-    #[error("input too short: {got} samples, at least {needed} needed")]
-    TooShort {
-        /// How many samples are needed.
-        needed: usize,
-        /// How many were given.
-        got: usize,
-    },
 }
 
 impl ParamError {
@@ -149,7 +141,6 @@ impl ParamError {
             } => (name, value, reason),
             ParamError::LengthMismatch { name, got, .. } => (name, got as f64, reason),
             ParamError::NonFinite { name, value, .. } => (name, value, reason),
-            ParamError::TooShort { got, .. } => ("input", got as f64, reason),
         }
     }
 

@@ -172,11 +172,6 @@ impl From<ParamError> for DetectError {
             ParamError::NonFinite { index, value, .. } => {
                 DetectError::NonFiniteScore { index, value }
             }
-            ParamError::TooShort { needed, got } => DetectError::LengthMismatch {
-                name: "input",
-                expected: needed,
-                got,
-            },
         }
     }
 }

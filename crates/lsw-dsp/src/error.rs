@@ -91,7 +91,6 @@ impl From<ParamError> for DspError {
                 index,
                 value: value as f32,
             },
-            ParamError::TooShort { needed, got } => DspError::TooShort { needed, got },
         }
     }
 }

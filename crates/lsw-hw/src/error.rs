@@ -351,11 +351,6 @@ impl From<ParamError> for HwError {
                 value: value as f32,
                 path: None,
             },
-            ParamError::TooShort { needed, got } => HwError::LengthMismatch {
-                name: "input",
-                expected: needed,
-                got,
-            },
         }
     }
 }

@@ -129,11 +129,6 @@ impl From<ParamError> for NnError {
             ParamError::NonFinite { name, index, value } => {
                 NnError::NonFinite { name, index, value }
             }
-            ParamError::TooShort { needed, got } => NnError::LengthMismatch {
-                name: "input",
-                expected: needed,
-                got,
-            },
         }
     }
 }
