@@ -151,7 +151,7 @@ impl Kernel {
     /// one thread on this pool's 2-core Xeon (0.69-0.78 ms against 0.41 ms,
     /// `aurasense bench --precision int8 --threads 2`); with these limits no layer is
     /// split there and the two agree (docs/benchmarks.md).
-    pub(crate) fn split_min_macs(self) -> usize {
+    pub fn split_min_macs(self) -> usize {
         match self {
             Kernel::Amx => 1 << 28,
             Kernel::Avx512Vnni => 1 << 26,
