@@ -207,6 +207,92 @@ fn int8_tracks_f32_and_is_identical_across_kernels() {
     }
 }
 
+/// The team's split by column panels: 130 channels are three panels, the last one
+/// partial, and with 4 threads one thread has no panel at all; an odd depth and odd
+/// batches. Every kernel and thread count gives the one-thread portable result, bit for
+/// bit.
+#[test]
+fn team_passes_equal_one_thread_on_odd_widths() {
+    let cfg = CnnConfig {
+        window: 48,
+        context: 96,
+        layers: 5,
+        channels: 130,
+        ..CnnConfig::paper()
+    };
+    let engine = Engine::from_model(&model(&cfg, 11)).unwrap();
+    let wl = engine.window_len();
+    let calib = Int8Calibration::from_windows(&engine, &windows(32, wl, 12), 32).unwrap();
+    let x = windows(5, wl, 13);
+    let reference = {
+        let q = Int8Engine::with_kernel(
+            &engine,
+            &calib,
+            EngineConfig { threads: 1 },
+            Kernel::Portable,
+        )
+        .unwrap();
+        let mut ws = Int8Workspace::new(&q, 5);
+        let mut p = vec![0.0f32; 5];
+        q.forward(&x, 5, &mut ws, &mut p).unwrap();
+        p
+    };
+    for kernel in Kernel::available() {
+        for threads in [1usize, 2, 3, 4] {
+            let q =
+                Int8Engine::with_kernel(&engine, &calib, EngineConfig { threads }, kernel).unwrap();
+            let mut ws = Int8Workspace::new(&q, 5);
+            for batch in [1usize, 3, 5] {
+                let mut p = vec![0.0f32; batch];
+                q.forward(&x[..batch * wl], batch, &mut ws, &mut p).unwrap();
+                assert_eq!(
+                    p,
+                    reference[..batch],
+                    "{kernel} threads {threads} batch {batch}"
+                );
+            }
+        }
+    }
+}
+
+/// Clones of a 2-thread engine share its team: four threads running passes at once
+/// (those that find the team busy run alone) and passes from inside a rayon pool all
+/// give the one-thread result, and none deadlocks.
+#[test]
+fn concurrent_passes_on_one_team_agree() {
+    let engine = Engine::from_model(&model(&small_cfg(), 21)).unwrap();
+    let wl = engine.window_len();
+    let calib = Int8Calibration::from_windows(&engine, &windows(16, wl, 22), 16).unwrap();
+    let x = windows(3, wl, 23);
+    let forward = |q: &Int8Engine| {
+        let mut ws = Int8Workspace::new(q, 3);
+        let mut p = vec![0.0f32; 3];
+        q.forward(&x, 3, &mut ws, &mut p).unwrap();
+        p
+    };
+    let one = forward(&Int8Engine::new(&engine, &calib, EngineConfig { threads: 1 }).unwrap());
+    let team = Int8Engine::new(&engine, &calib, EngineConfig { threads: 2 }).unwrap();
+    std::thread::scope(|s| {
+        for _ in 0..4 {
+            let q = team.clone();
+            let (one, forward) = (&one, &forward);
+            s.spawn(move || {
+                for _ in 0..50 {
+                    assert_eq!(&forward(&q), one);
+                }
+            });
+        }
+    });
+    let outer = pool(2);
+    outer.install(|| {
+        rayon::scope(|s| {
+            for _ in 0..8 {
+                s.spawn(|_| assert_eq!(forward(&team), one));
+            }
+        })
+    });
+}
+
 #[test]
 fn calibration_round_trips_through_json() {
     let engine = Engine::from_model(&model(&small_cfg(), 4)).unwrap();

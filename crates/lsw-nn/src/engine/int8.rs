@@ -33,12 +33,17 @@
 //! Layout and batches are those of [`Engine`]: time-major zero-padded buffers, one GEMM
 //! per layer on a strided view; one thread runs a batch window by window (measured
 //! faster than one GEMM over the batch: each layer's working set stays in the L2
-//! cache), `threads > 1` runs the whole batch as one GEMM per layer, its column panels
-//! split between the engine's rayon pool when the layer is big enough to pay for the
-//! second thread's wake-up (about 200 us of single-thread work: at batch 1 with AMX no
-//! layer of the paper network is, and the batch runs on one thread). Every buffer lives in the [`Int8Workspace`] (with 64 bytes of
-//! slack so that every GEMM row takes the SIMD path): [`Int8Engine::forward`] allocates
-//! nothing itself (rayon's spawned jobs aside, with `threads > 1`).
+//! cache), `threads > 1` runs the whole batch as one GEMM per layer on a team of that
+//! many threads (the caller and `threads - 1` pool workers): each thread computes its
+//! share of every layer's column panels for all rows and that share's epilogue, and the
+//! team meets at a spinning barrier between layers, so a pass wakes the pool once and
+//! each thread streams only its part of the weights (on this pool's 2-core Xeon the
+//! paper network's two halves of the int8 weights stay in the two L2 caches). The
+//! result is bit for bit the one-thread result. With AMX the epilogue runs on each
+//! 32 x 32 block of accumulators while it is in the L1 cache, so the `i32` results are
+//! never stored. Every buffer lives in the [`Int8Workspace`] (with 64 bytes of slack so
+//! that every GEMM row takes the SIMD path): [`Int8Engine::forward`] allocates nothing
+//! itself (rayon's spawned jobs aside, with `threads > 1`).
 //!
 //! ```
 //! # #[cfg(not(feature = "train"))]
@@ -66,7 +71,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
-use super::qgemm::{dequantise_relu, qgemm, requantise_u8, Kernel, PackedB};
+use super::qgemm::{run_layers, Kernel, LayerStep, PackedB, Team};
 use super::{Engine, EngineConfig, Shape};
 use crate::error::{check_finite, check_len, NnError, Result};
 
@@ -424,7 +429,8 @@ pub struct Int8Engine {
     head_b: [f32; 2],
     kernel: Kernel,
     threads: usize,
-    pool: Option<Arc<rayon::ThreadPool>>,
+    /// The workers of a multi-thread engine (shared by its clones).
+    team: Option<Arc<Team>>,
 }
 
 /// Preallocated buffers of [`Int8Engine::forward`] for up to `max_batch` windows.
@@ -546,12 +552,8 @@ impl Int8Engine {
                 add,
             });
         }
-        let pool = if config.threads > 1 {
-            let p = rayon::ThreadPoolBuilder::new()
-                .num_threads(config.threads)
-                .build()
-                .map_err(|e| NnError::invalid("threads", config.threads as f64, e.to_string()))?;
-            Some(Arc::new(p))
+        let team = if config.threads > 1 {
+            Some(Arc::new(Team::new(config.threads)?))
         } else {
             None
         };
@@ -564,7 +566,7 @@ impl Int8Engine {
             head_b: [engine.head_b[0], engine.head_b[1]],
             kernel,
             threads: config.threads,
-            pool,
+            team,
         })
     }
 
@@ -623,7 +625,7 @@ impl Int8Engine {
             input,
             out,
         )?;
-        if self.pool.is_none() {
+        if self.team.is_none() {
             // One thread: window by window, so that each layer's activations and
             // accumulators stay in the L2 cache (measured faster than one GEMM over the
             // batch, which would read the weights once per batch instead).
@@ -662,47 +664,37 @@ impl Int8Engine {
                 }
             }
         }
-        let pool = self.pool.as_deref();
         let n_layers = self.layers.len();
-        for (i, layer) in self.layers.iter().enumerate() {
-            let m = layer.shape.m_rows(batch);
-            let cout = layer.shape.cout;
-            let dst = &mut ws.dst[..m * cout];
-            let (head, tail) = ws.acts.split_at_mut(i + 1);
-            qgemm(
-                self.kernel,
-                &head[i],
-                m,
-                layer.shape.stride * layer.shape.cin,
-                &layer.w,
-                dst,
-                pool,
-            )?;
-            let mpw = layer.shape.m_per_window();
-            if i + 1 < n_layers {
-                let next = &self.layers[i + 1];
-                let buf = &mut tail[0];
-                for b in 0..batch {
-                    let src = &dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
-                    let start = (b * next.shape.rows + next.shape.padding) * cout;
-                    let out_rows = &mut buf[start..start + layer.shape.l_out * cout];
-                    for (drow, srow) in out_rows.chunks_exact_mut(cout).zip(src.chunks_exact(cout))
-                    {
-                        requantise_u8(srow, &layer.comp, &layer.mult, &layer.add, drow);
-                    }
-                }
-            } else {
-                for b in 0..batch {
-                    let src = &dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
-                    let start = b * layer.shape.l_out * cout;
-                    let out_rows = &mut ws.head[start..start + layer.shape.l_out * cout];
-                    for (drow, srow) in out_rows.chunks_exact_mut(cout).zip(src.chunks_exact(cout))
-                    {
-                        dequantise_relu(srow, &layer.comp, &layer.mult, &layer.add, drow);
-                    }
-                }
+        let step = |i: usize| {
+            let layer = &self.layers[i];
+            let shape = layer.shape;
+            let (out_rows, out_pad) = match self.layers.get(i + 1) {
+                Some(next) => (next.shape.rows, next.shape.padding),
+                None => (shape.l_out, 0),
+            };
+            LayerStep {
+                b: &layer.w,
+                lda: shape.stride * shape.cin,
+                m: shape.m_rows(batch),
+                comp: &layer.comp,
+                mult: &layer.mult,
+                add: &layer.add,
+                windows: batch,
+                mpw: shape.m_per_window(),
+                l_out: shape.l_out,
+                out_rows,
+                out_pad,
             }
-        }
+        };
+        run_layers(
+            self.kernel,
+            n_layers,
+            &step,
+            &mut ws.acts,
+            &mut ws.dst,
+            &mut ws.head,
+            self.team.as_deref(),
+        )?;
         // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
         let h = self.head_w.len() / 2;
         let (w0, w1) = self.head_w.split_at(h);
@@ -720,6 +712,7 @@ impl Int8Engine {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use crate::engine::qgemm::requantise_u8;
 
     /// Mean `|p_int8 - p_f32|` of `calib` over `windows`.
     fn gap(engine: &Engine, calib: &Int8Calibration, windows: &[f32], n: usize) -> f64 {

@@ -39,6 +39,7 @@
 #![allow(unsafe_code)]
 
 use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use crate::error::{NnError, Result};
 
@@ -143,14 +144,13 @@ impl Kernel {
     }
 
     /// The fewest multiply-adds for which [`qgemm`] splits a GEMM over a pool's threads
-    /// (smaller ones run on the calling thread): about 200 us of this kernel's single-thread work, at the measured
-    /// single-thread rates of the paper network's layers (`benches/int8.rs`, group
-    /// `qgemm_paper_layers`: AMX about 0.9 T, VNNI 0.22 T multiply-adds per second, AVX2
-    /// about half of VNNI, portable a few G). Splitting every layer over 4 M
-    /// multiply-adds made the paper network's 2-thread AMX pass at batch 1 slower than
-    /// one thread on this pool's 2-core Xeon (0.69-0.78 ms against 0.41 ms,
-    /// `aurasense bench --precision int8 --threads 2`); with these limits no layer is
-    /// split there and the two agree (docs/benchmarks.md).
+    /// (smaller ones run on the calling thread): about 200 us of this kernel's
+    /// single-thread work, at the measured single-thread rates of the paper network's
+    /// layers (`benches/int8.rs`, group `qgemm_paper_layers`: AMX about 0.9 T, VNNI
+    /// 0.22 T multiply-adds per second, AVX2 about half of VNNI, portable a few G): one
+    /// fork and join of a rayon pool per GEMM costs tens of microseconds on a virtual
+    /// machine. (The int8 engine does not split GEMM by GEMM: its team shares a whole
+    /// pass, see [`crate::engine::Int8Engine`].)
     pub fn split_min_macs(self) -> usize {
         match self {
             Kernel::Amx => 1 << 28,
@@ -296,17 +296,7 @@ pub fn qgemm(
         });
     }
     // Rows whose kernel read stays inside `a`; the rest go through the portable kernel.
-    let span = kernel.row_span(b.kdim);
-    let fast = if kernel == Kernel::Portable {
-        m
-    } else if a.len() < span {
-        0
-    } else {
-        // lda == 0: every row is the same, readable.
-        (a.len() - span)
-            .checked_div(lda)
-            .map_or(m, |r| m.min(r + 1))
-    };
+    let fast = fast_rows(kernel, a.len(), lda, b.kdim, m);
     // Small GEMMs stay on the calling thread: waking the pool costs more than it saves.
     let macs = m.saturating_mul(b.kdim).saturating_mul(b.n);
     let threads = if macs < kernel.split_min_macs() {
@@ -469,6 +459,489 @@ unsafe impl Send for CPtr {}
 // SAFETY: as above; no two jobs write the same element and none reads another's.
 unsafe impl Sync for CPtr {}
 
+// ---------------------------------------------------------------- whole forward passes
+
+/// The most layers [`run_layers`] takes (the network's own bound, [`crate::MAX_LAYERS`]).
+const MAX_STEPS: usize = crate::MAX_LAYERS;
+
+/// An engine's threads for [`run_layers`]: the calling thread and a rayon pool of the
+/// others, with the lock that lets one forward pass at a time use them (two passes
+/// sharing the pool could each hold one worker while waiting at a barrier for the
+/// other; a pass that finds the lock taken runs on its calling thread alone).
+#[derive(Debug)]
+pub(crate) struct Team {
+    threads: usize,
+    pool: rayon::ThreadPool,
+    lock: std::sync::Mutex<()>,
+}
+
+impl Team {
+    /// A team of `threads` (>= 2): the caller and `threads - 1` workers.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`] when the pool cannot start.
+    pub(crate) fn new(threads: usize) -> Result<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.saturating_sub(1).max(1))
+            .build()
+            .map_err(|e| NnError::invalid("threads", threads as f64, e.to_string()))?;
+        Ok(Self {
+            threads: threads.max(1),
+            pool,
+            lock: std::sync::Mutex::new(()),
+        })
+    }
+
+    /// The threads of a pass, the caller's included.
+    pub(crate) fn threads(&self) -> usize {
+        self.threads
+    }
+}
+
+/// A barrier of `n` threads that spins (the wait between two layers is a few
+/// microseconds; parking a thread costs more), yielding the core after a while so that
+/// a preempted partner can run. A participant that panics poisons it, and the others
+/// stop waiting.
+struct SpinBarrier {
+    n: usize,
+    arrived: AtomicUsize,
+    generation: AtomicUsize,
+    poisoned: AtomicBool,
+}
+
+impl SpinBarrier {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            arrived: AtomicUsize::new(0),
+            generation: AtomicUsize::new(0),
+            poisoned: AtomicBool::new(false),
+        }
+    }
+
+    /// Wait for all `n`; what each wrote before its call is visible to all after it.
+    /// `false` when poisoned.
+    fn wait(&self) -> bool {
+        let gen = self.generation.load(Ordering::Acquire);
+        if self.arrived.fetch_add(1, Ordering::AcqRel) + 1 == self.n {
+            self.arrived.store(0, Ordering::Relaxed);
+            self.generation.fetch_add(1, Ordering::Release);
+            return true;
+        }
+        let mut spins = 0u32;
+        while self.generation.load(Ordering::Acquire) == gen {
+            if self.poisoned.load(Ordering::Relaxed) {
+                return false;
+            }
+            if spins < 1 << 14 {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        true
+    }
+}
+
+/// Poisons its barrier when dropped during a panic.
+struct PoisonOnPanic<'a>(&'a SpinBarrier);
+
+impl Drop for PoisonOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.poisoned.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// One layer of [`run_layers`]: `C[m, n] = A * B` on the layer's input buffer, then the
+/// epilogue of the first `l_out` of every window's `mpw` rows of `C` (of `windows`)
+/// into the next buffer, where window `w`'s row `r` is row `w * out_rows + out_pad + r`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LayerStep<'a> {
+    /// The weights (`n = b.n()` output channels).
+    pub(crate) b: &'a PackedB,
+    /// `A`'s row stride in its buffer.
+    pub(crate) lda: usize,
+    /// GEMM rows.
+    pub(crate) m: usize,
+    /// The epilogue's per-column constants (`n` each, see [`requantise_u8`]).
+    pub(crate) comp: &'a [i32],
+    /// See [`requantise_u8`].
+    pub(crate) mult: &'a [f32],
+    /// See [`requantise_u8`].
+    pub(crate) add: &'a [f32],
+    /// Windows in the batch.
+    pub(crate) windows: usize,
+    /// `C` rows per window.
+    pub(crate) mpw: usize,
+    /// Rows kept per window.
+    pub(crate) l_out: usize,
+    /// Rows per window of the output buffer.
+    pub(crate) out_rows: usize,
+    /// The output buffer's leading padding rows per window.
+    pub(crate) out_pad: usize,
+}
+
+impl LayerStep<'_> {
+    /// Values of the output buffer the epilogue reaches.
+    fn out_span(&self) -> usize {
+        ((self.windows - 1) * self.out_rows + self.out_pad + self.l_out) * self.b.n
+    }
+}
+
+/// A buffer's base and length, shared by [`run_layers`]'s participants.
+#[derive(Clone, Copy)]
+struct Buf<T>(*mut T, usize);
+// SAFETY: see `run_layers`: in each phase the participants write disjoint columns of a
+// buffer nobody reads in that phase, and read only buffers nobody writes in it.
+unsafe impl<T> Send for Buf<T> {}
+// SAFETY: as above.
+unsafe impl<T> Sync for Buf<T> {}
+
+/// The u8 layers of a network in one call: layer `i` reads `acts[i]`, writes its `i32`
+/// results into `dst` and its epilogue into `acts[i + 1]` ([`requantise_u8`]) or, for
+/// the last layer, into `head` ([`dequantise_relu`]).
+///
+/// With a `team`, its threads share every layer by its column panels: each computes its
+/// panels for all rows, then the epilogue of those columns, then waits for the others
+/// at a barrier before the next layer. So a pass wakes the pool once (instead of once
+/// per layer), each thread streams only its share of the weights, and the result is
+/// bit for bit the one-thread result.
+///
+/// # Errors
+/// [`NnError::InvalidConfig`] for a kernel this machine lacks or more layers than
+/// [`crate::MAX_LAYERS`]; [`NnError::LengthMismatch`] when `acts` does not hold one
+/// buffer per layer and one more for the last epilogue's input is not needed (`acts.len()
+/// != n_steps`), or any buffer is too short for its layer.
+pub(crate) fn run_layers<'a>(
+    kernel: Kernel,
+    n_steps: usize,
+    step: &(dyn Fn(usize) -> LayerStep<'a> + Sync),
+    acts: &mut [Vec<u8>],
+    dst: &mut [i32],
+    head: &mut [f32],
+    team: Option<&Team>,
+) -> Result<()> {
+    let kernel = kernel.require()?;
+    if n_steps > MAX_STEPS {
+        return Err(NnError::invalid(
+            "layers",
+            n_steps as f64,
+            format!("must be <= {MAX_STEPS}"),
+        ));
+    }
+    crate::error::check_len("acts", n_steps, acts.len())?;
+    // Every bound the participants rely on, checked once.
+    let mut fast = [0usize; MAX_STEPS];
+    for i in 0..n_steps {
+        let s = step(i);
+        let n = s.b.n;
+        for (name, len) in [
+            ("comp", s.comp.len()),
+            ("mult", s.mult.len()),
+            ("add", s.add.len()),
+        ] {
+            crate::error::check_len(name, n, len)?;
+        }
+        if s.windows == 0 || s.l_out > s.mpw || (s.windows - 1) * s.mpw + s.l_out > s.m {
+            return Err(NnError::invalid(
+                "windows",
+                s.windows as f64,
+                "the windows' rows must lie inside the GEMM's",
+            ));
+        }
+        if s.out_pad + s.l_out > s.out_rows && s.windows > 1 {
+            return Err(NnError::invalid(
+                "out_rows",
+                s.out_rows as f64,
+                "must hold the padding and the kept rows",
+            ));
+        }
+        check_len_at_least("dst", s.m.saturating_mul(n), dst.len())?;
+        let a = &acts[i];
+        if s.m > 0 {
+            let need = (s.m - 1).saturating_mul(s.lda).saturating_add(s.b.kdim);
+            check_len_at_least("a", need, a.len())?;
+        }
+        fast[i] = fast_rows(kernel, a.len(), s.lda, s.b.kdim, s.m);
+        let out_len = if i + 1 < n_steps {
+            acts[i + 1].len()
+        } else {
+            head.len()
+        };
+        check_len_at_least("out", s.out_span(), out_len)?;
+    }
+    let mut bufs = [Buf(std::ptr::null_mut::<u8>(), 0); MAX_STEPS];
+    for (b, v) in bufs.iter_mut().zip(acts.iter_mut()) {
+        *b = Buf(v.as_mut_ptr(), v.len());
+    }
+    let dst = Buf(dst.as_mut_ptr(), dst.len());
+    let head = Buf(head.as_mut_ptr(), head.len());
+    let pass = Pass {
+        kernel,
+        n_steps,
+        step,
+        fast: &fast,
+        acts: &bufs,
+        dst,
+        head,
+    };
+    // One pass at a time on a team. A pass that finds the team busy (another thread's
+    // pass, or this thread's own when it waits inside a rayon pool that runs a second
+    // pass of the same engine) runs on its calling thread alone: the same result,
+    // never a deadlock.
+    let one_pass = team
+        .filter(|t| t.threads() > 1)
+        .and_then(|t| match t.lock.try_lock() {
+            Ok(guard) => Some((t, guard)),
+            Err(std::sync::TryLockError::Poisoned(e)) => Some((t, e.into_inner())),
+            Err(std::sync::TryLockError::WouldBlock) => None,
+        });
+    match one_pass {
+        Some((team, _guard)) => {
+            let parts = team.threads();
+            let barrier = SpinBarrier::new(parts);
+            let (pass, barrier) = (&pass, &barrier);
+            // The caller takes share 0 and waits for the others at the last barrier,
+            // spinning: sleeping on the scope's latch and being woken costs tens of
+            // microseconds on a virtual machine, a tenth of the whole pass.
+            team.pool.in_place_scope(|s| {
+                for p in 1..parts {
+                    s.spawn(move |_| {
+                        let _guard = PoisonOnPanic(barrier);
+                        pass.participant(p, parts, Some(barrier));
+                    });
+                }
+                let _guard = PoisonOnPanic(barrier);
+                pass.participant(0, parts, Some(barrier));
+            });
+        }
+        _ => pass.participant(0, 1, None),
+    }
+    Ok(())
+}
+
+/// `got >= expected`, as a [`NnError::LengthMismatch`].
+fn check_len_at_least(name: &'static str, expected: usize, got: usize) -> Result<()> {
+    if got < expected {
+        return Err(NnError::LengthMismatch {
+            name,
+            expected,
+            got,
+        });
+    }
+    Ok(())
+}
+
+/// Rows of an `m`-row GEMM on `kernel` whose SIMD read of `A` (a slice of `a_len`)
+/// stays inside it; the rest go through the portable kernel.
+fn fast_rows(kernel: Kernel, a_len: usize, lda: usize, kdim: usize, m: usize) -> usize {
+    let span = kernel.row_span(kdim);
+    if kernel == Kernel::Portable {
+        m
+    } else if a_len < span {
+        0
+    } else {
+        // lda == 0: every row is the same, readable.
+        (a_len - span).checked_div(lda).map_or(m, |r| m.min(r + 1))
+    }
+}
+
+/// The checked arguments of one [`run_layers`] call.
+struct Pass<'p, 'a> {
+    kernel: Kernel,
+    n_steps: usize,
+    step: &'p (dyn Fn(usize) -> LayerStep<'a> + Sync),
+    fast: &'p [usize; MAX_STEPS],
+    acts: &'p [Buf<u8>; MAX_STEPS],
+    dst: Buf<i32>,
+    head: Buf<f32>,
+}
+
+impl Pass<'_, '_> {
+    /// Participant `p` of `parts`: every layer's share `p` of the column panels.
+    fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
+        for i in 0..self.n_steps {
+            let s = (self.step)(i);
+            let n = s.b.n;
+            if let Some(panels) = split(0..s.b.panels, parts).nth(p).filter(|_| s.m > 0) {
+                let cols = panels.start * NR..(panels.end * NR).min(n);
+                let fast = self.fast[i];
+                let a = self.acts[i];
+                // SAFETY (all blocks below): `run_layers` checked that `acts[i]` holds
+                // the `m` rows of `A` and `fast` rows of SIMD reads, `dst` the `m * n` of
+                // `C`, and the output buffer every row the epilogue writes. In this phase
+                // (between two barriers) every participant writes only its own columns
+                // `cols` of `dst` and of the output buffer, and reads `acts[i]`, which
+                // nobody writes in this phase (it was written before the last barrier),
+                // and its own columns of `dst`. The slices made here cover exactly those
+                // regions and end before the next barrier.
+                let a = unsafe { std::slice::from_raw_parts(a.0 as *const u8, a.1) };
+                let last = i + 1 == self.n_steps;
+                let fused = Fused {
+                    out: if last {
+                        FusedOut::F32(self.head.0)
+                    } else {
+                        FusedOut::U8(self.acts[i + 1].0)
+                    },
+                    n,
+                    comp: s.comp.as_ptr(),
+                    mult: s.mult.as_ptr(),
+                    add: s.add.as_ptr(),
+                    windows: s.windows,
+                    mpw: s.mpw,
+                    l_out: s.l_out,
+                    out_rows: s.out_rows,
+                    out_pad: s.out_pad,
+                };
+                // Rows `..simd` on the SIMD kernel; AMX applies the epilogue itself.
+                let simd = if self.kernel == Kernel::Portable {
+                    0
+                } else {
+                    fast
+                };
+                if self.kernel == Kernel::Amx && simd > 0 {
+                    // SAFETY: as above; AMX is available (`require`), rows `< fast`
+                    // read inside `a`, and the epilogue writes our columns only.
+                    unsafe { x86::run_amx_fused(a, s.lda, simd, s.b, panels, &fused) };
+                } else if simd > 0 {
+                    // SAFETY: as above; `kernel` is available (`require`), rows
+                    // `< fast` read inside `a`.
+                    unsafe {
+                        x86::run(
+                            self.kernel,
+                            a,
+                            s.lda,
+                            0..simd,
+                            s.b,
+                            panels,
+                            CPtr(self.dst.0),
+                            n,
+                        )
+                    };
+                }
+                if cols.len() == n {
+                    // Whole rows: the blocked portable kernel on the contiguous rest.
+                    // SAFETY: as above: rows `simd..m` of `C`, all ours.
+                    let c = unsafe {
+                        std::slice::from_raw_parts_mut(self.dst.0.add(simd * n), (s.m - simd) * n)
+                    };
+                    portable(a, s.lda, s.b, simd, c);
+                } else {
+                    for r in simd..s.m {
+                        // SAFETY: as above: row `r`'s columns `cols` of `C`.
+                        let crow = unsafe {
+                            std::slice::from_raw_parts_mut(
+                                self.dst.0.add(r * n + cols.start),
+                                cols.len(),
+                            )
+                        };
+                        portable_row(a, s.lda, s.b, r, cols.clone(), crow);
+                    }
+                }
+                let done = if self.kernel == Kernel::Amx { simd } else { 0 };
+                for g in done..s.m {
+                    // SAFETY: as above: our columns of `C` row `g`, and of its row of
+                    // the output.
+                    unsafe {
+                        let acc = std::slice::from_raw_parts(
+                            self.dst.0.add(g * n + cols.start),
+                            cols.len(),
+                        );
+                        fused.apply(g, cols.start, acc);
+                    }
+                }
+            }
+            // After the last layer too: the caller then knows every share is done.
+            if let Some(barrier) = barrier {
+                if !barrier.wait() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// Columns `cols` of row `r` of `C` on the portable kernel.
+fn portable_row(a: &[u8], lda: usize, b: &PackedB, r: usize, cols: Range<usize>, c: &mut [i32]) {
+    c.fill(0);
+    let n = b.n;
+    for (k, wrow) in b.row_major.chunks_exact(n).enumerate() {
+        let av = i16::from(a[r * lda + k]);
+        for (s, &w) in c.iter_mut().zip(&wrow[cols.clone()]) {
+            *s += i32::from(av * i16::from(w));
+        }
+    }
+}
+
+/// The epilogue the AMX kernel applies to each block of `C` while it is in the L1 cache,
+/// instead of storing `C` (one [`LayerStep`]'s output mapping, as raw parts).
+#[derive(Clone, Copy)]
+struct Fused {
+    /// The next layer's `u8` input, or (last layer) the head's f32 input.
+    out: FusedOut,
+    /// Columns of `C` and of a row of `out`.
+    n: usize,
+    comp: *const i32,
+    mult: *const f32,
+    add: *const f32,
+    windows: usize,
+    mpw: usize,
+    l_out: usize,
+    out_rows: usize,
+    out_pad: usize,
+}
+
+/// [`Fused::out`].
+#[derive(Clone, Copy)]
+enum FusedOut {
+    U8(*mut u8),
+    F32(*mut f32),
+}
+
+impl Fused {
+    /// Where row `g` of `C` goes in `out` (its first value), if it is kept.
+    fn out_row(&self, g: usize) -> Option<usize> {
+        let w = g / self.mpw;
+        let r = g - w * self.mpw;
+        (w < self.windows && r < self.l_out)
+            .then(|| (w * self.out_rows + self.out_pad + r) * self.n)
+    }
+
+    /// The epilogue of `acc` (`C` row `g`, columns `col0..col0 + acc.len()`).
+    ///
+    /// # Safety
+    /// `comp`, `mult` and `add` hold `n` values; `out` holds every kept row; no other
+    /// thread touches these columns of that row of `out` during the call.
+    unsafe fn apply(&self, g: usize, col0: usize, acc: &[i32]) {
+        let Some(at) = self.out_row(g) else {
+            return;
+        };
+        let len = acc.len();
+        let comp = std::slice::from_raw_parts(self.comp.add(col0), len);
+        let mult = std::slice::from_raw_parts(self.mult.add(col0), len);
+        let add = std::slice::from_raw_parts(self.add.add(col0), len);
+        match self.out {
+            FusedOut::U8(p) => requantise_u8(
+                acc,
+                comp,
+                mult,
+                add,
+                std::slice::from_raw_parts_mut(p.add(at + col0), len),
+            ),
+            FusedOut::F32(p) => dequantise_relu(
+                acc,
+                comp,
+                mult,
+                add,
+                std::slice::from_raw_parts_mut(p.add(at + col0), len),
+            ),
+        }
+    }
+}
+
 #[cfg(not(target_arch = "x86_64"))]
 mod x86 {
     //! Off x86-64 only the portable kernel exists.
@@ -509,6 +982,16 @@ mod x86 {
     ) -> usize {
         0
     }
+    /// Never called: no AMX here.
+    pub(super) unsafe fn run_amx_fused(
+        _: &[u8],
+        _: usize,
+        _: usize,
+        _: &PackedB,
+        _: Range<usize>,
+        _: &super::Fused,
+    ) {
+    }
     /// Never called: no SIMD kernel is available here.
     pub(super) unsafe fn run(
         _: Kernel,
@@ -531,7 +1014,7 @@ mod x86 {
     use std::ops::Range;
     use std::sync::OnceLock;
 
-    use super::{CPtr, Kernel, PackedB, KC, NR};
+    use super::{CPtr, Fused, FusedOut, Kernel, PackedB, KC, NR};
 
     pub(super) fn has_avx2() -> bool {
         is_x86_feature_detected!("avx2")
@@ -656,13 +1139,40 @@ mod x86 {
                     avx2_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols);
                 }
             }
-            Kernel::Amx => amx_panels(ap, lda, m, b, panels, cp, ldc),
+            Kernel::Amx => amx_panels(ap, lda, m, b, panels, cp, ldc, None),
             Kernel::Portable => {}
         }
     }
 
     pub(super) fn has_avx512f() -> bool {
         is_x86_feature_detected!("avx512f")
+    }
+
+    /// [`run`] on [`Kernel::Amx`], rows `0..m`, with `fused`'s epilogue instead of
+    /// storing `C` (`C` row `g` is row `g` of the whole GEMM).
+    ///
+    /// # Safety
+    /// As [`run`]; and as [`Fused::apply`] for the columns of `panels`.
+    pub(super) unsafe fn run_amx_fused(
+        a: &[u8],
+        lda: usize,
+        m: usize,
+        b: &PackedB,
+        panels: Range<usize>,
+        fused: &Fused,
+    ) {
+        if m > 0 {
+            amx_panels(
+                a.as_ptr(),
+                lda,
+                m,
+                b,
+                panels,
+                std::ptr::null_mut(),
+                0,
+                Some((fused, 0)),
+            );
+        }
     }
 
     // ---------------------------------------------------------------- epilogues
@@ -997,6 +1507,7 @@ mod x86 {
     /// AMX-TILE/INT8 present and permitted; `a` readable for `m` rows of
     /// `b.kq_pad * 4` bytes at stride `lda`; `c` writable for `m` rows of `b.n` at
     /// stride `ldc`.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn amx_panels(
         a: *const u8,
         lda: usize,
@@ -1005,6 +1516,7 @@ mod x86 {
         panels: Range<usize>,
         c: *mut i32,
         ldc: usize,
+        fused: Option<(&Fused, usize)>,
     ) {
         let full = m / 32;
         let tail = m % 32;
@@ -1024,6 +1536,7 @@ mod x86 {
             nb += 1;
         }
         let mut scratch = [0i32; 32 * 32];
+        let avx512 = has_avx512f();
         for &(rb0, rb1, r0, r1) in &blocks[..nb] {
             let cfg = TileCfg::new(r0, r1);
             // SAFETY: the CPU has AMX and the process may use it (caller); `cfg` is a
@@ -1052,9 +1565,27 @@ mod x86 {
                             &mut scratch,
                         );
                         let ncols = (b.n - col0).min(32);
-                        for r in 0..rows_here {
-                            let dst = c.add((rb * 32 + r) * ldc + col0);
-                            std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), dst, ncols);
+                        match fused {
+                            Some((f, row0)) if ncols == 32 && avx512 => {
+                                for r in 0..rows_here {
+                                    if let Some(at) = f.out_row(row0 + rb * 32 + r) {
+                                        fused32(f, at + col0, col0, scratch.as_ptr().add(r * 32));
+                                    }
+                                }
+                            }
+                            Some((f, row0)) => {
+                                for (r, acc) in scratch.chunks_exact(32).take(rows_here).enumerate()
+                                {
+                                    f.apply(row0 + rb * 32 + r, col0, &acc[..ncols]);
+                                }
+                            }
+                            None => {
+                                for (r, acc) in scratch.chunks_exact(32).take(rows_here).enumerate()
+                                {
+                                    let dst = c.add((rb * 32 + r) * ldc + col0);
+                                    std::ptr::copy_nonoverlapping(acc.as_ptr(), dst, ncols);
+                                }
+                            }
                         }
                     }
                 }
@@ -1062,6 +1593,39 @@ mod x86 {
         }
         // SAFETY: releases the tile state configured above.
         asm!("tilerelease", options(nostack, nomem));
+    }
+
+    /// [`Fused::apply`] on 32 values at `acc` into `out` element `at` onwards (the
+    /// epilogue's columns `col0..col0 + 32`), inlined into the AMX kernel: the same
+    /// operations as [`requantise_avx512`] and [`dequantise_avx512`].
+    ///
+    /// # Safety
+    /// AVX-512F present; as [`Fused::apply`] for those 32 columns; `acc` readable for 32.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn fused32(f: &Fused, at: usize, col0: usize, acc: *const i32) {
+        let (zero, hi, half) = (
+            _mm512_setzero_ps(),
+            _mm512_set1_ps(255.0),
+            _mm512_set1_ps(0.5),
+        );
+        for h in [0usize, 16] {
+            let a = _mm512_loadu_si512(acc.add(h) as *const __m512i);
+            let c = _mm512_loadu_si512(f.comp.add(col0 + h) as *const __m512i);
+            let x = _mm512_cvtepi32_ps(_mm512_sub_epi32(a, c));
+            let y = _mm512_add_ps(
+                _mm512_mul_ps(x, _mm512_loadu_ps(f.mult.add(col0 + h))),
+                _mm512_loadu_ps(f.add.add(col0 + h)),
+            );
+            match f.out {
+                FusedOut::U8(p) => {
+                    let y = _mm512_min_ps(_mm512_max_ps(y, zero), hi);
+                    let q = _mm512_cvttps_epi32(_mm512_add_ps(y, half));
+                    _mm_storeu_si128(p.add(at + h) as *mut __m128i, _mm512_cvtepi32_epi8(q));
+                }
+                FusedOut::F32(p) => _mm512_storeu_ps(p.add(at + h), _mm512_max_ps(y, zero)),
+            }
+        }
     }
 
     /// `k` blocks (of 64) that [`amx_block`] prefetches ahead.
