@@ -34,9 +34,11 @@ echo "| precision | kernel | threads | batch | engine ms | onnxruntime ms | rati
 echo "| --- | --- | --- | --- | --- | --- | --- |"
 for t in 1 2; do
     for b in 1 10; do
-        e=$("$BIN" bench --preset paper --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json | ms)
+        j=$("$BIN" bench --preset paper --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json)
+        e=$(echo "$j" | ms)
+        fk=$(echo "$j" | sed -n 's/.*"kernel":"\([^"]*\)".*/\1/p')
         o=${ORT_MS[f32,$t,$b]}
-        printf '| f32 | faer | %s | %s | %.3f | %.3f | %.2f |\n' "$t" "$b" "$e" "$o" "$(echo "$e / $o" | bc -l)"
+        printf '| f32 | %s | %s | %s | %.3f | %.3f | %.2f |\n' "$fk" "$t" "$b" "$e" "$o" "$(echo "$e / $o" | bc -l)"
         for k in "${KERNELS[@]}"; do
             e=$("$BIN" bench --preset paper --precision int8 --kernel "$k" --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json | ms)
             o=${ORT_MS[int8,$t,$b]}

@@ -608,7 +608,13 @@ fn bench_reports_its_figures_as_json() {
     assert_eq!(j["threads"], 1);
     assert_eq!(j["batch"], 2);
     assert_eq!(j["precision"], "f32");
-    assert_eq!(j["kernel"], "faer");
+    let f32_kernel = lsw_nn::engine::Engine::new(
+        &lsw_nn::CnnWeights::init(&lsw_nn::CnnConfig::fast(), 1).unwrap(),
+        lsw_nn::engine::EngineConfig::default(),
+    )
+    .unwrap()
+    .kernel();
+    assert_eq!(j["kernel"], f32_kernel);
     assert_eq!(j["backend"], "engine");
     // int8 on the model's calibration, on the kernel CPUID chose, then the portable one
     for kernel in [None, Some("portable")] {
@@ -639,9 +645,25 @@ fn bench_reports_its_figures_as_json() {
             assert_eq!(k, lsw_nn::engine::Kernel::detect().name());
         }
     }
+    // f32 on faer's GEMM; an int8 kernel's name is not an f32 kernel.
+    let j: serde_json::Value = serde_json::from_str(
+        ok(&[
+            "bench",
+            "--preset",
+            "fast",
+            "--seconds",
+            "0.2",
+            "--kernel",
+            "faer",
+            "--json",
+        ])
+        .trim(),
+    )
+    .unwrap();
+    assert_eq!(j["kernel"], "faer");
     let (code, msg) = fails(&["bench", "--preset", "fast", "--kernel", "portable"]);
     assert_eq!(code, 1);
-    assert!(msg.contains("--precision int8"), "{msg}");
+    assert!(msg.contains("expected avx512f or faer"), "{msg}");
 }
 
 /// The int8 path through the CLI: `train` calibrated it on the training day, `score

@@ -150,11 +150,11 @@ impl StreamScorer {
         }
     }
 
-    /// The GEMM kernel of the forward pass: `"faer"` for f32, else the int8
-    /// [`Kernel`](crate::engine::Kernel)'s name.
+    /// The GEMM kernel of the forward pass: for f32 [`Engine::kernel`](crate::engine::Engine::kernel)
+    /// (`"avx512f"` or `"faer"`), else the int8 [`Kernel`](crate::engine::Kernel)'s name.
     pub fn kernel(&self) -> &'static str {
         match &self.forward {
-            Forward::F32(..) => "faer",
+            Forward::F32(e, _) => e.kernel(),
             Forward::Int8(q, _) => q.kernel().name(),
         }
     }

@@ -130,6 +130,44 @@ fn odd_depths_widths_and_geometries_match_candle() {
     }
 }
 
+/// 130 channels are three column panels of the f32 kernel, the last one partial; 2
+/// and 4 threads share them (with 4, one thread has none); both GEMMs (the AVX-512 f32
+/// kernel where the CPU has it, and faer's) match candle.
+#[test]
+fn wide_odd_widths_on_threads_and_both_kernels_match_candle() {
+    let cfg = CnnConfig {
+        window: 40,
+        context: 40,
+        layers: 3,
+        channels: 130,
+        features: features(2),
+        ..CnnConfig::paper()
+    };
+    cfg.validate().unwrap();
+    for threads in [1, 2, 4] {
+        compare(&cfg, 77, threads, &[1, 3]);
+    }
+    let m = model(&cfg, 78);
+    let x = windows(3 * m.window_len(), 79);
+    let reference = m.score_windows(&x).unwrap();
+    for threads in [1, 2] {
+        let e = Engine::with_config(&m, EngineConfig { threads })
+            .unwrap()
+            .with_faer()
+            .unwrap();
+        assert_eq!(e.kernel(), "faer");
+        let mut ws = Workspace::new(&e, 3);
+        let mut p = vec![0.0f32; 3];
+        e.forward(&x, 3, &mut ws, &mut p).unwrap();
+        for (a, b) in p.iter().zip(&reference) {
+            assert!(
+                (a - b).abs() <= TOL,
+                "faer, {threads} threads: {a} vs candle {b}"
+            );
+        }
+    }
+}
+
 #[test]
 fn threads_do_not_change_the_result() {
     let cfg = CnnConfig {

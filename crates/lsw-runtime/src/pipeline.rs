@@ -332,8 +332,9 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         self.scorer.precision()
     }
 
-    /// The CNN's GEMM kernel: `"faer"` (f32) or the int8 kernel chosen by CPUID
-    /// (`"amx"`, `"avx512-vnni"`, `"avx2"`, `"portable"`).
+    /// The CNN's GEMM kernel: for f32 `"avx512f"` (lsw-nn's own, where the CPU has
+    /// AVX-512F) or `"faer"`; for int8 the kernel chosen by CPUID (`"amx"`,
+    /// `"avx512-vnni"`, `"avx2"`, `"portable"`).
     pub fn kernel(&self) -> &'static str {
         self.scorer.kernel()
     }

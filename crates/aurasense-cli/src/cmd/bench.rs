@@ -44,10 +44,11 @@ pub struct Args {
     /// windows themselves.
     #[arg(long, value_name = "P", default_value = "f32", value_parser = util::parse_precision)]
     pub precision: Precision,
-    /// The int8 GEMM kernel (`amx`, `avx512-vnni`, `avx2`, `portable`); default: the
-    /// fastest this CPU has. An error where the CPU lacks it.
-    #[arg(long, value_name = "K", value_parser = parse_kernel)]
-    pub kernel: Option<Kernel>,
+    /// The GEMM kernel: for int8 `amx`, `avx512-vnni`, `avx2` or `portable`; for f32
+    /// `avx512f` (lsw-nn's own) or `faer`. Default: the fastest this CPU has. An error
+    /// where the CPU lacks it.
+    #[arg(long, value_name = "K")]
+    pub kernel: Option<String>,
     /// What runs the forward pass: `engine` (the pipeline's) or `candle` (the oracle,
     /// f32 only).
     #[arg(long, value_enum, default_value_t = Backend::Engine)]
@@ -69,9 +70,11 @@ pub enum Backend {
     Candle,
 }
 
-fn parse_kernel(s: &str) -> Result<Kernel, String> {
-    Kernel::from_name(s)
-        .ok_or_else(|| format!("unknown kernel {s:?}: expected amx, avx512-vnni, avx2 or portable"))
+/// The int8 kernel named `s`.
+fn int8_kernel(s: &str) -> Result<Kernel> {
+    Kernel::from_name(s).ok_or_else(|| {
+        anyhow::anyhow!("unknown int8 kernel {s:?}: expected amx, avx512-vnni, avx2 or portable")
+    })
 }
 
 fn parse_preset(s: &str) -> Result<Preset, String> {
@@ -125,8 +128,8 @@ pub fn run(a: Args) -> Result<()> {
         check_batch_channels(a.batch, p.cnn().channels)?;
     }
     lsw_nn::set_cpu_threads(threads);
-    if a.kernel.is_some() && a.precision != Precision::Int8 {
-        bail!("--kernel chooses an int8 kernel: give it with --precision int8");
+    if a.kernel.is_some() && a.backend == Backend::Candle {
+        bail!("--kernel chooses an engine kernel: not with --backend candle");
     }
     if a.backend == Backend::Candle && a.precision != Precision::F32 {
         bail!("--backend candle runs f32 only");
@@ -168,8 +171,8 @@ pub fn run(a: Args) -> Result<()> {
                 None => Int8Calibration::from_windows(&engine, &windows, a.batch)?,
             };
             let config = EngineConfig { threads };
-            let q = match a.kernel {
-                Some(k) => Int8Engine::with_kernel(&engine, &calib, config, k)?,
+            let q = match a.kernel.as_deref() {
+                Some(k) => Int8Engine::with_kernel(&engine, &calib, config, int8_kernel(k)?)?,
                 None => Int8Engine::new(&engine, &calib, config)?,
             };
             let mut ws = Int8Workspace::new(&q, a.batch);
@@ -182,11 +185,18 @@ pub fn run(a: Args) -> Result<()> {
         }
         Backend::Engine => {
             let engine = Engine::new(&weights, EngineConfig { threads })?;
+            let engine = match a.kernel.as_deref() {
+                None => engine,
+                Some("faer") => engine.with_faer()?,
+                Some("avx512f") if engine.kernel() == "avx512f" => engine,
+                Some("avx512f") => bail!("--kernel avx512f: this CPU lacks AVX-512F"),
+                Some(k) => bail!("unknown f32 kernel {k:?}: expected avx512f or faer"),
+            };
             let mut ws = Workspace::new(&engine, a.batch);
             let batch = a.batch;
             (
                 "f32",
-                "faer",
+                engine.kernel(),
                 Box::new(move |out| Ok(engine.forward(&windows, batch, &mut ws, out)?)),
             )
         }

@@ -668,10 +668,7 @@ impl Int8Engine {
         let step = |i: usize| {
             let layer = &self.layers[i];
             let shape = layer.shape;
-            let (out_rows, out_pad) = match self.layers.get(i + 1) {
-                Some(next) => (next.shape.rows, next.shape.padding),
-                None => (shape.l_out, 0),
-            };
+            let (out_rows, out_pad) = shape.out_rows(self.layers.get(i + 1).map(|l| &l.shape));
             LayerStep {
                 b: &layer.w,
                 lda: shape.stride * shape.cin,

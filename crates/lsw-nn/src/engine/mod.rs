@@ -14,24 +14,37 @@
 //! Layout: activations are kept **time-major** (`[t][channel]`) in zero-padded buffers,
 //! so the im2col matrix of a convolution is a strided view of the padded input
 //! (row `t` starts at `t * stride * cin` and runs `kernel * cin` values, rows overlap)
-//! and each layer is one GEMM `[L_out, kernel * cin] x [kernel * cin, cout]` through
-//! faer (safe API over its x86-64 AVX-512 / AVX2 kernels, chosen at run time). The
-//! linear head's weights are permuted once to the time-major flatten order, so the
-//! result equals candle's `c * T_L + t` flatten; softmax is `1 / (1 + exp(l0 - l1))`.
+//! and each layer is one GEMM `[L_out, kernel * cin] x [kernel * cin, cout]`. Where the
+//! CPU has AVX-512F (checked at run time) that GEMM is lsw-nn's own f32 kernel (in the
+//! one `unsafe` module, `qgemm`): the weights are packed once into panels of 64 output
+//! channels, a 6-row x 64-column tile of the output stays in 24 zmm registers over the
+//! whole inner dimension, and bias + ReLU are applied from the registers straight into
+//! the next layer's padded input, so the GEMM's output is never stored. Elsewhere (or
+//! after [`Engine::with_faer`]) each layer runs on faer's GEMM (safe API over its AVX2
+//! and portable kernels), followed by a bias + ReLU pass. The linear head's weights are
+//! permuted once to the time-major flatten order, so the result equals candle's
+//! `c * T_L + t` flatten; softmax is `1 / (1 + exp(l0 - l1))`.
 //!
 //! Batches: on one thread the windows of a batch run one after another (each layer's
 //! working set then stays in the L2 cache; per window it measured no slower than one
 //! GEMM over the whole batch, within the noise of a shared machine). With
-//! [`EngineConfig::threads`] > 1 the whole batch is one GEMM per layer (more rows to
-//! split between threads): each window's padded block is rounded up to a multiple of
-//! the stride so that the batch is still one strided view, and the few rows between
-//! windows are computed and discarded. The forward pass itself never touches candle.
+//! [`EngineConfig::threads`] > 1 the whole batch is one GEMM per layer: each window's
+//! padded block is rounded up to a multiple of the stride so that the batch is still
+//! one strided view, and the few rows between windows are computed and discarded. On
+//! the AVX-512 kernel the threads are a team (the caller and `threads - 1` pool
+//! workers) that shares each layer by its column panels, meets at a spinning barrier
+//! between layers and wakes the pool once per pass, as the int8 engine does; on faer,
+//! faer splits each GEMM over the engine's rayon pool. The forward pass itself never
+//! touches candle.
 //!
 //! Allocation: [`Workspace::new`] allocates every intermediate buffer and
 //! [`Engine::forward`] creates no `Vec` or other heap object itself (its error values
-//! aside). faer's x86 GEMM packs its operands into a thread-local buffer that it
-//! allocates on its first call on each thread, so the first forward per thread is not
-//! allocation-free; later ones are.
+//! aside, and rayon's spawned job with `threads > 1`). faer's GEMM packs its operands
+//! into a thread-local buffer that it allocates on its first call on each thread, so on
+//! faer the first forward per thread is not allocation-free; later ones are. The
+//! AVX-512 kernel keeps a packed copy of the weights beside the row-major one (the
+//! int8 engine and the faer path read that), so the engine holds the f32 weights twice
+//! (22 MB for the paper network, instead of 11 MB).
 //!
 //! ```
 //! use lsw_nn::engine::{Engine, EngineConfig, Workspace};
@@ -111,8 +124,9 @@ impl std::str::FromStr for Precision {
 /// Settings of an [`Engine`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EngineConfig {
-    /// Threads of the GEMMs: 1 runs on the calling thread (no parallelism); `n > 1`
-    /// runs each GEMM on an engine-owned rayon pool of `n` threads. Must be >= 1.
+    /// Threads of a forward pass: 1 runs on the calling thread (no parallelism);
+    /// `n > 1` shares each layer between the calling thread and `n - 1` engine-owned
+    /// pool threads (with faer's GEMM: an engine-owned rayon pool of `n`). Must be >= 1.
     pub threads: usize,
 }
 
@@ -148,6 +162,12 @@ impl Shape {
         batch.saturating_sub(1) * self.m_per_window() + self.l_out
     }
 
+    /// Rows per window and leading padding rows of the buffer this layer's output goes
+    /// to: the `next` layer's padded input, or (last layer) the head's unpadded input.
+    fn out_rows(&self, next: Option<&Shape>) -> (usize, usize) {
+        next.map_or((self.l_out, 0), |n| (n.rows, n.padding))
+    }
+
     /// Values of the padded input buffer for `batch` windows: `batch * rows` plus slack
     /// so that the strided im2col view of the last row stays inside.
     fn input_len(&self, batch: usize) -> usize {
@@ -175,7 +195,13 @@ pub struct Engine {
     head_w: Vec<f32>,
     head_b: [f32; N_CLASSES],
     threads: usize,
+    /// faer's pool, for `threads > 1` without the f32 kernel.
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// The f32 kernel's team, for `threads > 1` with it.
+    team: Option<Arc<qgemm::Team>>,
+    /// Per layer, its weights and bias packed for the AVX-512 f32 kernel; empty where
+    /// this CPU lacks AVX-512F (the layers then run on faer's GEMM).
+    packed: Vec<qgemm::PackedF32>,
 }
 
 /// Preallocated buffers of [`Engine::forward`] for up to `max_batch` windows.
@@ -324,14 +350,30 @@ impl Engine {
                 }
             }
         }
-        let pool = if config.threads > 1 {
-            let p = rayon::ThreadPoolBuilder::new()
-                .num_threads(config.threads)
-                .build()
-                .map_err(|e| NnError::invalid("threads", config.threads as f64, e.to_string()))?;
-            Some(Arc::new(p))
+        // Every layer packed for the AVX-512 f32 kernel where this CPU has it; else the
+        // layers run on faer's GEMM.
+        let packed = if qgemm::PackedF32::is_available() {
+            layers
+                .iter()
+                .map(|l| {
+                    qgemm::PackedF32::new(&l.w, &l.b, l.shape.kernel * l.shape.cin, l.shape.cout)
+                })
+                .collect::<Result<Vec<_>>>()?
         } else {
-            None
+            Vec::new()
+        };
+        let (pool, team) = match (config.threads > 1, !packed.is_empty()) {
+            (false, _) => (None, None),
+            (true, true) => (None, Some(Arc::new(qgemm::Team::new(config.threads)?))),
+            (true, false) => {
+                let p = rayon::ThreadPoolBuilder::new()
+                    .num_threads(config.threads)
+                    .build()
+                    .map_err(|e| {
+                        NnError::invalid("threads", config.threads as f64, e.to_string())
+                    })?;
+                (Some(Arc::new(p)), None)
+            }
         };
         Ok(Self {
             in_channels: cfg.in_channels(),
@@ -341,6 +383,8 @@ impl Engine {
             head_b: [hb[0], hb[1]],
             threads: config.threads,
             pool,
+            team,
+            packed,
         })
     }
 
@@ -362,6 +406,35 @@ impl Engine {
     /// The GEMM threads.
     pub fn threads(&self) -> usize {
         self.threads
+    }
+
+    /// The convolutions' GEMM: `"avx512f"` (lsw-nn's own AVX-512 f32 kernel, the
+    /// default where the CPU has AVX-512F) or `"faer"` (faer's GEMM, elsewhere or after
+    /// [`Engine::with_faer`]).
+    pub fn kernel(&self) -> &'static str {
+        if self.packed.is_empty() {
+            "faer"
+        } else {
+            "avx512f"
+        }
+    }
+
+    /// This engine on faer's GEMM (the path of CPUs without AVX-512F), to compare the
+    /// two kernels or to rule one out.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`] when a pool of `threads > 1` cannot start.
+    pub fn with_faer(mut self) -> Result<Self> {
+        self.packed = Vec::new();
+        self.team = None;
+        if self.threads > 1 && self.pool.is_none() {
+            let p = rayon::ThreadPoolBuilder::new()
+                .num_threads(self.threads)
+                .build()
+                .map_err(|e| NnError::invalid("threads", self.threads as f64, e.to_string()))?;
+            self.pool = Some(Arc::new(p));
+        }
+        Ok(self)
     }
 
     /// p(obstacle) of each of `batch` windows into `out`, exactly what candle's
@@ -399,24 +472,24 @@ impl Engine {
             input,
             out,
         )?;
-        if self.pool.is_none() {
+        if self.threads == 1 {
             // One thread: window by window, so that each layer's working set stays in
             // cache.
             for (x, p) in input
                 .chunks_exact(self.window_len())
                 .zip(out.chunks_exact_mut(1))
             {
-                self.run(x, 1, ws, p);
+                self.run(x, 1, ws, p)?;
             }
         } else {
-            self.run(input, batch, ws, out);
+            self.run(input, batch, ws, out)?;
         }
         Ok(())
     }
 
     /// The forward pass on checked arguments (`batch <= ws.max_batch`, matching
     /// lengths and workspace).
-    fn run(&self, input: &[f32], batch: usize, ws: &mut Workspace, out: &mut [f32]) {
+    fn run(&self, input: &[f32], batch: usize, ws: &mut Workspace, out: &mut [f32]) -> Result<()> {
         // Input [b][c][t] -> time-major padded rows of layer 1 (padding rows stay zero).
         if let Some(first) = self.layers.first() {
             let a0 = &mut ws.acts[0];
@@ -431,6 +504,47 @@ impl Engine {
             }
         }
 
+        if !self.packed.is_empty() {
+            let step = |i: usize| {
+                let layer = &self.layers[i];
+                let shape = layer.shape;
+                let (out_rows, out_pad) = shape.out_rows(self.layers.get(i + 1).map(|l| &l.shape));
+                qgemm::F32Step {
+                    b: &self.packed[i],
+                    lda: shape.stride * shape.cin,
+                    m: shape.m_rows(batch),
+                    windows: batch,
+                    mpw: shape.m_per_window(),
+                    l_out: shape.l_out,
+                    out_rows,
+                    out_pad,
+                }
+            };
+            qgemm::run_layers_f32(
+                self.layers.len(),
+                &step,
+                &mut ws.acts,
+                &mut ws.dst,
+                self.team.as_deref(),
+            )?;
+        } else {
+            self.run_faer(batch, ws);
+        }
+        // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
+        let h = self.head_w.len() / N_CLASSES;
+        let (w0, w1) = self.head_w.split_at(h);
+        let x_all = &ws.acts[self.layers.len()];
+        for (b, p) in out.iter_mut().enumerate() {
+            let x = &x_all[b * h..(b + 1) * h];
+            let l0 = dot(w0, x) + self.head_b[0];
+            let l1 = dot(w1, x) + self.head_b[1];
+            *p = 1.0 / (1.0 + (l0 - l1).exp());
+        }
+        Ok(())
+    }
+
+    /// The convolutions on faer's GEMM, each followed by its bias + ReLU epilogue.
+    fn run_faer(&self, batch: usize, ws: &mut Workspace) {
         let par = if self.threads > 1 {
             Par::rayon(self.threads)
         } else {
@@ -475,17 +589,6 @@ impl Engine {
                     }
                 }
             }
-        }
-
-        // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
-        let h = self.head_w.len() / N_CLASSES;
-        let (w0, w1) = self.head_w.split_at(h);
-        let x_all = &ws.acts[self.layers.len()];
-        for (b, p) in out.iter_mut().enumerate() {
-            let x = &x_all[b * h..(b + 1) * h];
-            let l0 = dot(w0, x) + self.head_b[0];
-            let l1 = dot(w1, x) + self.head_b[1];
-            *p = 1.0 / (1.0 + (l0 - l1).exp());
         }
     }
 }

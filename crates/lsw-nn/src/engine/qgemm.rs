@@ -1,11 +1,17 @@
 //! The int8 GEMM of [`crate::engine::int8`]: `u8` activations times `s8` weights, exact
-//! `i32` results, with the kernel chosen at run time by CPUID.
+//! `i32` results, with the kernel chosen at run time by CPUID; the AVX-512 f32 kernel of
+//! [`crate::engine::Engine`]; and the whole forward passes of both engines on a thread
+//! team (`run_layers`, `run_layers_f32`), whose threads write disjoint column panels of
+//! shared buffers between barriers.
 //!
 //! This is the one module of the workspace that may use `unsafe` (the workspace denies
 //! `unsafe_code`): the x86-64 kernels are SIMD intrinsics (`#[target_feature]`
-//! functions, AVX2 and AVX-512 VNNI) and inline assembly (AMX tiles, and the Linux
-//! `arch_prctl` system call that lets the process use them), which Rust only exposes
-//! as `unsafe`. Every such call sits behind a run-time feature check
+//! functions, AVX2, AVX-512F and AVX-512 VNNI) and inline assembly (AMX tiles, and the
+//! Linux `arch_prctl` system call that lets the process use them), which Rust only
+//! exposes as `unsafe`; and the team's threads write one buffer at once, each in its
+//! own columns, which safe Rust cannot express for a row-major buffer (the passes check
+//! every bound first, and a barrier separates one layer's writes from the next layer's
+//! reads). Every such call sits behind a run-time feature check
 //! ([`Kernel::is_available`]) made before any kernel runs, every pointer it reads or
 //! writes is bounds-checked by the safe driver first, and each `unsafe` block states
 //! why it is sound in a `// SAFETY:` comment. [`Kernel::Portable`] is plain safe Rust,
@@ -688,10 +694,21 @@ pub(crate) fn run_layers<'a>(
         dst,
         head,
     };
-    // One pass at a time on a team. A pass that finds the team busy (another thread's
-    // pass, or this thread's own when it waits inside a rayon pool that runs a second
-    // pass of the same engine) runs on its calling thread alone: the same result,
-    // never a deadlock.
+    on_team(team, &|p, parts, barrier| {
+        pass.participant(p, parts, barrier)
+    });
+    Ok(())
+}
+
+/// Run `participant(p, parts, barrier)` for every share `p` of a pass: on the team's
+/// threads when it has more than one and is free, else once on the calling thread
+/// (`participant(0, 1, None)`).
+///
+/// One pass at a time on a team. A pass that finds the team busy (another thread's
+/// pass, or this thread's own when it waits inside a rayon pool that runs a second pass
+/// of the same engine) runs on its calling thread alone: the same result, never a
+/// deadlock. Each participant must call `barrier.wait()` the same number of times.
+fn on_team(team: Option<&Team>, participant: &(dyn Fn(usize, usize, Option<&SpinBarrier>) + Sync)) {
     let one_pass = team
         .filter(|t| t.threads() > 1)
         .and_then(|t| match t.lock.try_lock() {
@@ -703,7 +720,7 @@ pub(crate) fn run_layers<'a>(
         Some((team, _guard)) => {
             let parts = team.threads();
             let barrier = SpinBarrier::new(parts);
-            let (pass, barrier) = (&pass, &barrier);
+            let barrier = &barrier;
             // The caller takes share 0 and waits for the others at the last barrier,
             // spinning: sleeping on the scope's latch and being woken costs tens of
             // microseconds on a virtual machine, a tenth of the whole pass.
@@ -711,16 +728,15 @@ pub(crate) fn run_layers<'a>(
                 for p in 1..parts {
                     s.spawn(move |_| {
                         let _guard = PoisonOnPanic(barrier);
-                        pass.participant(p, parts, Some(barrier));
+                        participant(p, parts, Some(barrier));
                     });
                 }
                 let _guard = PoisonOnPanic(barrier);
-                pass.participant(0, parts, Some(barrier));
+                participant(0, parts, Some(barrier));
             });
         }
-        _ => pass.participant(0, 1, None),
+        None => participant(0, 1, None),
     }
-    Ok(())
 }
 
 /// `got >= expected`, as a [`NnError::LengthMismatch`].
@@ -942,6 +958,294 @@ impl Fused {
     }
 }
 
+// ---------------------------------------------------------------- the f32 kernel
+
+/// Rows per tile of the f32 kernel: 6 rows x 4 zmm = 24 accumulators, 4 `B` registers
+/// and one broadcast of the 32.
+const MR_F32: usize = 6;
+
+/// `k` per block of the f32 kernel: one panel's block of weights (`KC_F32 * 64` f32,
+/// 32 KiB) stays in the L1 cache while every row tile of `A` passes over it.
+const KC_F32: usize = 128;
+
+/// One call of the f32 kernel: up to [`MR_F32`] rows x one 64-column panel over one
+/// block of `kc` values of `k`.
+struct F32Tile {
+    /// `A` at the tile's first row and the block's first `k` (rows at stride `lda`,
+    /// `kc` values each).
+    a: *const f32,
+    lda: usize,
+    kc: usize,
+    /// The panel's packed weights at the block's first `k` (`kc * 64`, aligned).
+    b: *const f32,
+    /// The partial sums of the tile's rows and the panel's columns (stride `ldc`): read
+    /// unless `first`, written unless `last`.
+    c: *mut f32,
+    ldc: usize,
+    first: bool,
+    last: bool,
+    /// The panel's 64 bias values (aligned), read when `last`.
+    bias: *const f32,
+    /// Valid columns of the panel (1..=64).
+    ncols: usize,
+    /// Where each row's `max(acc + bias, 0)` goes when `last`; null for a row that is
+    /// computed but not kept.
+    dst: [*mut f32; MR_F32],
+}
+
+/// Sixteen f32 (one zmm register), 64-byte aligned.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct F32Line([f32; 16]);
+
+/// f32 weights `[kdim, n]` and a bias `[n]` packed for the AVX-512 f32 kernel: per panel
+/// of [`NR`] = 64 columns, `[kdim][64]` (each `k`'s 64 weights one cache line apart from
+/// the next `k`'s), columns zero-padded to a multiple of 64, 64-byte aligned.
+#[derive(Debug, Clone)]
+pub(crate) struct PackedF32 {
+    kdim: usize,
+    n: usize,
+    panels: usize,
+    /// Panel `p`, row `k`, column `j` at value `(p * kdim + k) * 64 + j`.
+    data: Vec<F32Line>,
+    /// The bias, zero-padded to `panels * 64`.
+    bias: Vec<F32Line>,
+}
+
+impl PackedF32 {
+    /// Pack row-major `w[k * n + j]` and `bias[j]`.
+    ///
+    /// # Errors
+    /// [`NnError::InvalidConfig`] for `kdim == 0` or `n == 0`;
+    /// [`NnError::LengthMismatch`] when `w.len() != kdim * n` or `bias.len() != n`.
+    pub(crate) fn new(w: &[f32], bias: &[f32], kdim: usize, n: usize) -> Result<Self> {
+        if kdim == 0 {
+            return Err(NnError::invalid("kdim", 0.0, "must be >= 1"));
+        }
+        if n == 0 {
+            return Err(NnError::invalid("n", 0.0, "must be >= 1"));
+        }
+        crate::error::check_len("w", kdim.saturating_mul(n), w.len())?;
+        crate::error::check_len("bias", n, bias.len())?;
+        let panels = n.div_ceil(NR);
+        let lines = NR / 16;
+        let mut data = vec![F32Line([0.0; 16]); panels * kdim * lines];
+        for (k, row) in w.chunks_exact(n).enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                let at = ((j / NR) * kdim + k) * NR + j % NR;
+                data[at / 16].0[at % 16] = v;
+            }
+        }
+        let mut b = vec![F32Line([0.0; 16]); panels * lines];
+        for (j, &v) in bias.iter().enumerate() {
+            b[j / 16].0[j % 16] = v;
+        }
+        Ok(Self {
+            kdim,
+            n,
+            panels,
+            data,
+            bias: b,
+        })
+    }
+
+    /// Whether this machine runs the f32 kernel (AVX-512F); elsewhere the engine uses
+    /// faer's GEMM.
+    pub(crate) fn is_available() -> bool {
+        x86::has_avx512f()
+    }
+}
+
+/// One layer of [`run_layers_f32`]: `C[m, n] = A * B`, then `max(C + bias, 0)` of the
+/// first `l_out` of every window's `mpw` rows into the next buffer, where window `w`'s
+/// row `r` is row `w * out_rows + out_pad + r` (as [`LayerStep`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct F32Step<'a> {
+    /// Weights and bias.
+    pub(crate) b: &'a PackedF32,
+    /// `A`'s row stride in its buffer.
+    pub(crate) lda: usize,
+    /// GEMM rows.
+    pub(crate) m: usize,
+    /// Windows in the batch.
+    pub(crate) windows: usize,
+    /// `C` rows per window.
+    pub(crate) mpw: usize,
+    /// Rows kept per window.
+    pub(crate) l_out: usize,
+    /// Rows per window of the output buffer.
+    pub(crate) out_rows: usize,
+    /// The output buffer's leading padding rows per window.
+    pub(crate) out_pad: usize,
+}
+
+impl F32Step<'_> {
+    /// Where row `g` of `C` goes in the output buffer (its first value), if it is kept.
+    fn out_row(&self, g: usize) -> Option<usize> {
+        let w = g / self.mpw;
+        let r = g - w * self.mpw;
+        (w < self.windows && r < self.l_out)
+            .then(|| (w * self.out_rows + self.out_pad + r) * self.b.n)
+    }
+}
+
+/// The f32 convolutions of a network in one call, on the AVX-512 f32 kernel: layer `i`
+/// reads `acts[i]` and writes `max(A * B + bias, 0)` straight into `acts[i + 1]` (the
+/// last into the head's input `acts[n_steps]`), from the accumulator registers. `k`
+/// runs in blocks of [`KC_F32`] (each panel's block of weights stays in the L1 cache);
+/// between blocks the partial sums wait in `dst` (`[m][n]`, needed only when `kdim`
+/// takes more than one block). With a `team`, its threads share every layer by column
+/// panels, as in [`run_layers`].
+///
+/// # Errors
+/// [`NnError::InvalidConfig`] without AVX-512F or for more layers than
+/// [`crate::MAX_LAYERS`]; [`NnError::LengthMismatch`] when `acts.len() != n_steps + 1`
+/// or a buffer is too short for its layer.
+pub(crate) fn run_layers_f32<'a>(
+    n_steps: usize,
+    step: &(dyn Fn(usize) -> F32Step<'a> + Sync),
+    acts: &mut [Vec<f32>],
+    dst: &mut [f32],
+    team: Option<&Team>,
+) -> Result<()> {
+    if !PackedF32::is_available() {
+        return Err(NnError::invalid(
+            "kernel",
+            0.0,
+            "the f32 kernel needs AVX-512F, which this CPU lacks",
+        ));
+    }
+    if n_steps > MAX_STEPS {
+        return Err(NnError::invalid(
+            "layers",
+            n_steps as f64,
+            format!("must be <= {MAX_STEPS}"),
+        ));
+    }
+    crate::error::check_len("acts", n_steps + 1, acts.len())?;
+    for i in 0..n_steps {
+        let s = step(i);
+        if s.windows == 0
+            || s.mpw == 0
+            || s.l_out > s.mpw
+            || (s.windows - 1) * s.mpw + s.l_out > s.m
+        {
+            return Err(NnError::invalid(
+                "windows",
+                s.windows as f64,
+                "the windows' rows must lie inside the GEMM's",
+            ));
+        }
+        if s.out_pad + s.l_out > s.out_rows {
+            return Err(NnError::invalid(
+                "out_rows",
+                s.out_rows as f64,
+                "must hold the padding and the kept rows",
+            ));
+        }
+        let need = (s.m - 1).saturating_mul(s.lda).saturating_add(s.b.kdim);
+        check_len_at_least("a", need, acts[i].len())?;
+        let span = ((s.windows - 1) * s.out_rows + s.out_pad + s.l_out) * s.b.n;
+        check_len_at_least("out", span, acts[i + 1].len())?;
+        if s.b.kdim > KC_F32 {
+            check_len_at_least("dst", s.m.saturating_mul(s.b.n), dst.len())?;
+        }
+    }
+    let mut bufs = [Buf(std::ptr::null_mut::<f32>(), 0); MAX_STEPS + 1];
+    for (b, v) in bufs.iter_mut().zip(acts.iter_mut()) {
+        *b = Buf(v.as_mut_ptr(), v.len());
+    }
+    let pass = PassF32 {
+        n_steps,
+        step,
+        acts: &bufs,
+        dst_c: Buf(dst.as_mut_ptr(), dst.len()),
+    };
+    on_team(team, &|p, parts, barrier| {
+        pass.participant(p, parts, barrier)
+    });
+    Ok(())
+}
+
+/// The checked arguments of one [`run_layers_f32`] call.
+struct PassF32<'p, 'a> {
+    n_steps: usize,
+    step: &'p (dyn Fn(usize) -> F32Step<'a> + Sync),
+    acts: &'p [Buf<f32>; MAX_STEPS + 1],
+    /// Partial sums `[m][n]` of the layers whose `kdim` takes more than one block.
+    dst_c: Buf<f32>,
+}
+
+impl PassF32<'_, '_> {
+    /// Participant `p` of `parts`: every layer's share `p` of the column panels.
+    fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
+        for i in 0..self.n_steps {
+            let s = (self.step)(i);
+            if let Some(panels) = split(0..s.b.panels, parts).nth(p) {
+                let (a, out) = (self.acts[i], self.acts[i + 1]);
+                let kdim = s.b.kdim;
+                let blocks = kdim.div_ceil(KC_F32);
+                for panel in panels {
+                    let col0 = panel * NR;
+                    let ncols = (s.b.n - col0).min(NR);
+                    for kb in 0..blocks {
+                        let k0 = kb * KC_F32;
+                        let last = kb + 1 == blocks;
+                        let mut r0 = 0;
+                        while r0 < s.m {
+                            let mr = (s.m - r0).min(MR_F32);
+                            let mut dst = [std::ptr::null_mut::<f32>(); MR_F32];
+                            if last {
+                                for (r, d) in dst.iter_mut().take(mr).enumerate() {
+                                    if let Some(at) = s.out_row(r0 + r) {
+                                        // SAFETY: `run_layers_f32` checked that the
+                                        // output buffer holds every kept row, so
+                                        // `at + col0 + ncols` is inside it. Only the
+                                        // pointer is formed here.
+                                        *d = unsafe { out.0.add(at + col0) };
+                                    }
+                                }
+                            }
+                            // SAFETY: AVX-512F is present (checked by `run_layers_f32`);
+                            // rows `r0..r0 + mr` of `A` (`kdim` values each at stride
+                            // `lda`) lie inside `acts[i]` (checked), which nobody writes
+                            // in this phase; the panel holds `kdim * 64` values and the
+                            // bias 64; `dst` (checked above) and, when `kdim` takes more
+                            // than one block, `dst_c` (checked to hold `m * n`) are
+                            // touched in our columns `col0..col0 + ncols` only, which no
+                            // other participant writes and nobody reads in this phase.
+                            unsafe {
+                                let tile = F32Tile {
+                                    a: a.0.add(r0 * s.lda + k0),
+                                    lda: s.lda,
+                                    kc: (kdim - k0).min(KC_F32),
+                                    b: (s.b.data.as_ptr().add(panel * kdim * (NR / 16))
+                                        as *const f32)
+                                        .add(k0 * NR),
+                                    c: self.dst_c.0.add(r0 * s.b.n + col0),
+                                    ldc: s.b.n,
+                                    first: kb == 0,
+                                    last,
+                                    bias: s.b.bias.as_ptr().add(panel * (NR / 16)) as *const f32,
+                                    ncols,
+                                    dst,
+                                };
+                                x86::sgemm_tile(mr, &tile);
+                            }
+                            r0 += mr;
+                        }
+                    }
+                }
+            }
+            if let Some(barrier) = barrier {
+                if !barrier.wait() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
 #[cfg(not(target_arch = "x86_64"))]
 mod x86 {
     //! Off x86-64 only the portable kernel exists.
@@ -982,6 +1286,8 @@ mod x86 {
     ) -> usize {
         0
     }
+    /// Never called: no AVX-512 here.
+    pub(super) unsafe fn sgemm_tile(_: usize, _: &super::F32Tile) {}
     /// Never called: no AMX here.
     pub(super) unsafe fn run_amx_fused(
         _: &[u8],
@@ -1014,7 +1320,7 @@ mod x86 {
     use std::ops::Range;
     use std::sync::OnceLock;
 
-    use super::{CPtr, Fused, FusedOut, Kernel, PackedB, KC, NR};
+    use super::{CPtr, F32Tile, Fused, FusedOut, Kernel, PackedB, KC, NR};
 
     pub(super) fn has_avx2() -> bool {
         is_x86_feature_detected!("avx2")
@@ -1242,6 +1548,88 @@ mod x86 {
             j += 16;
         }
         j
+    }
+
+    // ---------------------------------------------------------------- f32 (AVX-512F)
+
+    /// [`sgemm_rows`] for `mr` (1..=6) rows.
+    ///
+    /// # Safety
+    /// As [`sgemm_rows`].
+    pub(super) unsafe fn sgemm_tile(mr: usize, t: &F32Tile) {
+        match mr {
+            6 => sgemm_rows::<6>(t),
+            5 => sgemm_rows::<5>(t),
+            4 => sgemm_rows::<4>(t),
+            3 => sgemm_rows::<3>(t),
+            2 => sgemm_rows::<2>(t),
+            1 => sgemm_rows::<1>(t),
+            _ => {}
+        }
+    }
+
+    /// `MR` rows x one 64-column panel over one block of `k` (see [`F32Tile`]): the
+    /// accumulators (24 zmm at `MR` = 6) start at zero or at the partial sums in `c`,
+    /// and end in `c` or, after the last block, as `max(acc + bias, 0)` in each non-null
+    /// `dst[r]`. Only the first `ncols` columns are read from or written to `c` and
+    /// `dst`.
+    ///
+    /// # Safety
+    /// AVX-512F present; the pointers of `t` as [`F32Tile`] describes.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sgemm_rows<const MR: usize>(t: &F32Tile) {
+        let masks: [__mmask16; 4] = std::array::from_fn(|j| {
+            let valid = t.ncols.saturating_sub(j * 16).min(16);
+            if valid == 16 {
+                0xffff
+            } else {
+                (1u16 << valid) - 1
+            }
+        });
+        let mut acc = [[_mm512_setzero_ps(); 4]; MR];
+        if !t.first {
+            for (r, row) in acc.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = _mm512_maskz_loadu_ps(masks[j], t.c.add(r * t.ldc + j * 16));
+                }
+            }
+        }
+        for k in 0..t.kc {
+            let bp = t.b.add(k * 64);
+            let bv = [
+                _mm512_load_ps(bp),
+                _mm512_load_ps(bp.add(16)),
+                _mm512_load_ps(bp.add(32)),
+                _mm512_load_ps(bp.add(48)),
+            ];
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = _mm512_set1_ps(*t.a.add(r * t.lda + k));
+                for (c, v) in row.iter_mut().zip(&bv) {
+                    *c = _mm512_fmadd_ps(av, *v, *c);
+                }
+            }
+        }
+        if !t.last {
+            for (r, row) in acc.iter().enumerate() {
+                for (j, v) in row.iter().enumerate() {
+                    _mm512_mask_storeu_ps(t.c.add(r * t.ldc + j * 16), masks[j], *v);
+                }
+            }
+            return;
+        }
+        let zero = _mm512_setzero_ps();
+        for j in 0..4 {
+            if masks[j] == 0 {
+                break;
+            }
+            let bv = _mm512_load_ps(t.bias.add(j * 16));
+            for (row, &d) in acc.iter().zip(t.dst.iter()) {
+                if !d.is_null() {
+                    let y = _mm512_max_ps(_mm512_add_ps(row[j], bv), zero);
+                    _mm512_mask_storeu_ps(d.add(j * 16), masks[j], y);
+                }
+            }
+        }
     }
 
     // ---------------------------------------------------------------- AVX-512 VNNI
