@@ -4,8 +4,9 @@
 # threads, batch 1 and 10, back to back, printed as a Markdown table (ms per window and
 # the ratio to onnxruntime of the same precision, threads and batch).
 #
-# usage: scripts/bench_round.sh [KERNEL ...]    (default: every int8 kernel of this CPU
-#        but the portable one; run from the repository root after
+# usage: scripts/bench_round.sh [KERNEL ...]    (the int8 kernels; default: every one
+#        this CPU has but the portable one; f32 runs on every f32 kernel it has,
+#        `avx512f` and `faer`; run from the repository root after
 #        `cargo build --release -p aurasense-cli`)
 set -euo pipefail
 BIN=${BIN:-target/release/aurasense}
@@ -21,6 +22,12 @@ else
         fi
     done
 fi
+F32_KERNELS=()
+for k in avx512f faer; do
+    if "$BIN" bench --preset paper --kernel "$k" --seconds 0.01 --json >/dev/null 2>&1; then
+        F32_KERNELS+=("$k")
+    fi
+done
 ms() { sed -n 's/.*"ms_per_window":\([0-9.eE+-]*\).*/\1/p'; }
 declare -A ORT_MS
 for p in f32 int8; do
@@ -34,11 +41,11 @@ echo "| precision | kernel | threads | batch | engine ms | onnxruntime ms | rati
 echo "| --- | --- | --- | --- | --- | --- | --- |"
 for t in 1 2; do
     for b in 1 10; do
-        j=$("$BIN" bench --preset paper --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json)
-        e=$(echo "$j" | ms)
-        fk=$(echo "$j" | sed -n 's/.*"kernel":"\([^"]*\)".*/\1/p')
-        o=${ORT_MS[f32,$t,$b]}
-        printf '| f32 | %s | %s | %s | %.3f | %.3f | %.2f |\n' "$fk" "$t" "$b" "$e" "$o" "$(echo "$e / $o" | bc -l)"
+        for fk in "${F32_KERNELS[@]}"; do
+            e=$("$BIN" bench --preset paper --kernel "$fk" --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json | ms)
+            o=${ORT_MS[f32,$t,$b]}
+            printf '| f32 | %s | %s | %s | %.3f | %.3f | %.2f |\n' "$fk" "$t" "$b" "$e" "$o" "$(echo "$e / $o" | bc -l)"
+        done
         for k in "${KERNELS[@]}"; do
             e=$("$BIN" bench --preset paper --precision int8 --kernel "$k" --threads "$t" --batch "$b" --seconds "$SECONDS_PER" --json | ms)
             o=${ORT_MS[int8,$t,$b]}
