@@ -35,10 +35,12 @@
 //! faster than one GEMM over the batch: each layer's working set stays in the L2
 //! cache), `threads > 1` runs the whole batch as one GEMM per layer on a team of that
 //! many threads (the caller and `threads - 1` pool workers): each thread computes its
-//! share of every layer's column panels for all rows and that share's epilogue, and the
-//! team meets at a spinning barrier between layers, so a pass wakes the pool once and
-//! each thread streams only its part of the weights (on this pool's 2-core Xeon the
-//! paper network's two halves of the int8 weights stay in the two L2 caches). The
+//! share of every layer and that share's epilogue, and the team meets at a spinning
+//! barrier between layers, so a pass wakes the pool once. On AMX the share is a part
+//! of the column panels for all rows, so each thread streams only its part of the
+//! weights (on this pool's 2-core Xeon the paper network's two halves of the int8
+//! weights stay in the two L2 caches); on the other kernels it is a part of the rows
+//! for all columns, so each thread reads mostly the activations it wrote itself. The
 //! result is bit for bit the one-thread result. With AMX the epilogue runs on each
 //! 32 x 32 block of accumulators while it is in the L1 cache, so the `i32` results are
 //! never stored. Every buffer lives in the [`Int8Workspace`] (with 64 bytes of slack so

@@ -610,11 +610,15 @@ unsafe impl<T> Sync for Buf<T> {}
 /// results into `dst` and its epilogue into `acts[i + 1]` ([`requantise_u8`]) or, for
 /// the last layer, into `head` ([`dequantise_relu`]).
 ///
-/// With a `team`, its threads share every layer by its column panels: each computes its
-/// panels for all rows, then the epilogue of those columns, then waits for the others
-/// at a barrier before the next layer. So a pass wakes the pool once (instead of once
-/// per layer), each thread streams only its share of the weights, and the result is
-/// bit for bit the one-thread result.
+/// With a `team`, its threads share every layer: each computes its share, then that
+/// share's epilogue, then waits for the others at a barrier before the next layer. So
+/// a pass wakes the pool once (instead of once per layer), and the result is bit for
+/// bit the one-thread result. On AMX the share is a part of the column panels for all
+/// rows (each thread streams only its part of the weights); on the other kernels a part
+/// of the rows for all columns (each thread then reads mostly the activations it wrote:
+/// on VNNI this measured 0.48-0.52 ms per paper-network window on 2 threads against
+/// 0.60-0.83 ms with the panels shared, four interleaved runs each, one outlier of
+/// 0.69 aside).
 ///
 /// # Errors
 /// [`NnError::InvalidConfig`] for a kernel this machine lacks or more layers than
@@ -777,23 +781,36 @@ struct Pass<'p, 'a> {
 }
 
 impl Pass<'_, '_> {
-    /// Participant `p` of `parts`: every layer's share `p` of the column panels.
+    /// Participant `p` of `parts`: every layer's share `p`. On AMX that is a share of the
+    /// column panels (each thread then streams only its part of the weights, which fits
+    /// its L2 cache); on the other kernels a share of the rows (each thread's rows of the
+    /// next layer then read mostly the rows it wrote itself, in its own cache).
     fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
         for i in 0..self.n_steps {
             let s = (self.step)(i);
             let n = s.b.n;
-            if let Some(panels) = split(0..s.b.panels, parts).nth(p).filter(|_| s.m > 0) {
+            let share = if self.kernel == Kernel::Amx {
+                split(0..s.b.panels, parts)
+                    .nth(p)
+                    .map(|panels| (panels, 0..s.m))
+            } else {
+                split(0..s.m, parts)
+                    .nth(p)
+                    .map(|rows| (0..s.b.panels, rows))
+            };
+            if let Some((panels, rows)) = share.filter(|_| s.m > 0) {
                 let cols = panels.start * NR..(panels.end * NR).min(n);
                 let fast = self.fast[i];
                 let a = self.acts[i];
                 // SAFETY (all blocks below): `run_layers` checked that `acts[i]` holds
                 // the `m` rows of `A` and `fast` rows of SIMD reads, `dst` the `m * n` of
                 // `C`, and the output buffer every row the epilogue writes. In this phase
-                // (between two barriers) every participant writes only its own columns
-                // `cols` of `dst` and of the output buffer, and reads `acts[i]`, which
-                // nobody writes in this phase (it was written before the last barrier),
-                // and its own columns of `dst`. The slices made here cover exactly those
-                // regions and end before the next barrier.
+                // (between two barriers) every participant writes only its own share
+                // (`rows` x `cols`) of `dst` and the output rows of those `rows`, in those
+                // `cols`; and reads `acts[i]`, which nobody writes in this phase (it was
+                // written before the last barrier), and its own share of `dst`. The
+                // slices made here cover exactly those regions and end before the next
+                // barrier.
                 let a = unsafe { std::slice::from_raw_parts(a.0 as *const u8, a.1) };
                 let last = i + 1 == self.n_steps;
                 let fused = Fused {
@@ -818,11 +835,12 @@ impl Pass<'_, '_> {
                 } else {
                     fast
                 };
+                let simd_rows = rows.start..simd.min(rows.end);
                 if self.kernel == Kernel::Amx && simd > 0 {
                     // SAFETY: as above; AMX is available (`require`), rows `< fast`
                     // read inside `a`, and the epilogue writes our columns only.
                     unsafe { x86::run_amx_fused(a, s.lda, simd, s.b, panels, &fused) };
-                } else if simd > 0 {
+                } else if !simd_rows.is_empty() {
                     // SAFETY: as above; `kernel` is available (`require`), rows
                     // `< fast` read inside `a`.
                     unsafe {
@@ -830,7 +848,7 @@ impl Pass<'_, '_> {
                             self.kernel,
                             a,
                             s.lda,
-                            0..simd,
+                            simd_rows,
                             s.b,
                             panels,
                             CPtr(self.dst.0),
@@ -838,15 +856,19 @@ impl Pass<'_, '_> {
                         )
                     };
                 }
-                if cols.len() == n {
+                let rest = simd.max(rows.start)..rows.end;
+                if cols.len() == n && !rest.is_empty() {
                     // Whole rows: the blocked portable kernel on the contiguous rest.
-                    // SAFETY: as above: rows `simd..m` of `C`, all ours.
+                    // SAFETY: as above: rows `rest` of `C`, all ours.
                     let c = unsafe {
-                        std::slice::from_raw_parts_mut(self.dst.0.add(simd * n), (s.m - simd) * n)
+                        std::slice::from_raw_parts_mut(
+                            self.dst.0.add(rest.start * n),
+                            rest.len() * n,
+                        )
                     };
-                    portable(a, s.lda, s.b, simd, c);
+                    portable(a, s.lda, s.b, rest.start, c);
                 } else {
-                    for r in simd..s.m {
+                    for r in rest {
                         // SAFETY: as above: row `r`'s columns `cols` of `C`.
                         let crow = unsafe {
                             std::slice::from_raw_parts_mut(
@@ -857,9 +879,13 @@ impl Pass<'_, '_> {
                         portable_row(a, s.lda, s.b, r, cols.clone(), crow);
                     }
                 }
-                let done = if self.kernel == Kernel::Amx { simd } else { 0 };
-                for g in done..s.m {
-                    // SAFETY: as above: our columns of `C` row `g`, and of its row of
+                let done = if self.kernel == Kernel::Amx {
+                    simd
+                } else {
+                    rows.start
+                };
+                for g in done..rows.end {
+                    // SAFETY: as above: our share of `C` row `g`, and of its row of
                     // the output.
                     unsafe {
                         let acc = std::slice::from_raw_parts(
@@ -1094,8 +1120,8 @@ impl F32Step<'_> {
 /// last into the head's input `acts[n_steps]`), from the accumulator registers. `k`
 /// runs in blocks of [`KC_F32`] (each panel's block of weights stays in the L1 cache);
 /// between blocks the partial sums wait in `dst` (`[m][n]`, needed only when `kdim`
-/// takes more than one block). With a `team`, its threads share every layer by column
-/// panels, as in [`run_layers`].
+/// takes more than one block). With a `team`, its threads share every layer by rows,
+/// as [`run_layers`] does off AMX.
 ///
 /// # Errors
 /// [`NnError::InvalidConfig`] without AVX-512F or for more layers than
@@ -1177,23 +1203,27 @@ struct PassF32<'p, 'a> {
 }
 
 impl PassF32<'_, '_> {
-    /// Participant `p` of `parts`: every layer's share `p` of the column panels.
+    /// Participant `p` of `parts`: every layer's share `p` of the rows, all columns (so
+    /// each thread's rows of the next layer read mostly the rows it wrote itself; the
+    /// f32 weights outgrow the L2 cache even when shared by columns, and measured
+    /// 2.24-2.88 ms per paper-network window on 2 threads against 2.58-3.10 ms with the
+    /// columns shared, four interleaved runs each).
     fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
         for i in 0..self.n_steps {
             let s = (self.step)(i);
-            if let Some(panels) = split(0..s.b.panels, parts).nth(p) {
+            if let Some(rows) = split(0..s.m, parts).nth(p) {
                 let (a, out) = (self.acts[i], self.acts[i + 1]);
                 let kdim = s.b.kdim;
                 let blocks = kdim.div_ceil(KC_F32);
-                for panel in panels {
+                for panel in 0..s.b.panels {
                     let col0 = panel * NR;
                     let ncols = (s.b.n - col0).min(NR);
                     for kb in 0..blocks {
                         let k0 = kb * KC_F32;
                         let last = kb + 1 == blocks;
-                        let mut r0 = 0;
-                        while r0 < s.m {
-                            let mr = (s.m - r0).min(MR_F32);
+                        let mut r0 = rows.start;
+                        while r0 < rows.end {
+                            let mr = (rows.end - r0).min(MR_F32);
                             let mut dst = [std::ptr::null_mut::<f32>(); MR_F32];
                             if last {
                                 for (r, d) in dst.iter_mut().take(mr).enumerate() {
@@ -1212,8 +1242,9 @@ impl PassF32<'_, '_> {
                             // in this phase; the panel holds `kdim * 64` values and the
                             // bias 64; `dst` (checked above) and, when `kdim` takes more
                             // than one block, `dst_c` (checked to hold `m * n`) are
-                            // touched in our columns `col0..col0 + ncols` only, which no
-                            // other participant writes and nobody reads in this phase.
+                            // touched only in the output rows of our rows and in our
+                            // rows, which no other participant writes and nobody reads
+                            // in this phase.
                             unsafe {
                                 let tile = F32Tile {
                                     a: a.0.add(r0 * s.lda + k0),
