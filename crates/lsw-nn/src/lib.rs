@@ -24,8 +24,8 @@
 //! # }
 //! ```
 //!
-//! Threads: the engine runs on the calling thread or its own rayon pool
-//! ([`engine::EngineConfig::threads`]). candle's CPU kernels (training) run on rayon and
+//! Threads: the engine runs on the calling thread, or on a team of the calling thread
+//! and its own rayon pool ([`engine::EngineConfig::threads`]). candle's CPU kernels (training) run on rayon and
 //! gemm's thread pool; both follow `RAYON_NUM_THREADS` when set before the first tensor
 //! operation (see docs/nn.md and `set_cpu_threads`).
 
