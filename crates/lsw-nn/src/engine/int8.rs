@@ -670,7 +670,6 @@ impl Int8Engine {
         let step = |i: usize| {
             let layer = &self.layers[i];
             let shape = layer.shape;
-            let (out_rows, out_pad) = shape.out_rows(self.layers.get(i + 1).map(|l| &l.shape));
             LayerStep {
                 b: &layer.w,
                 lda: shape.stride * shape.cin,
@@ -678,11 +677,7 @@ impl Int8Engine {
                 comp: &layer.comp,
                 mult: &layer.mult,
                 add: &layer.add,
-                windows: batch,
-                mpw: shape.m_per_window(),
-                l_out: shape.l_out,
-                out_rows,
-                out_pad,
+                rows: shape.row_map(batch, self.layers.get(i + 1).map(|l| &l.shape)),
             }
         };
         run_layers(

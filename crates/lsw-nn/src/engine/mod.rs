@@ -169,6 +169,19 @@ impl Shape {
         next.map_or((self.l_out, 0), |n| (n.rows, n.padding))
     }
 
+    /// Where this layer's GEMM rows for `batch` windows go in the `next` layer's input
+    /// (or, last, the head's).
+    fn row_map(&self, batch: usize, next: Option<&Shape>) -> qgemm::RowMap {
+        let (out_rows, out_pad) = self.out_rows(next);
+        qgemm::RowMap {
+            windows: batch,
+            mpw: self.m_per_window(),
+            l_out: self.l_out,
+            out_rows,
+            out_pad,
+        }
+    }
+
     /// Values of the padded input buffer for `batch` windows: `batch * rows` plus slack
     /// so that the strided im2col view of the last row stays inside.
     fn input_len(&self, batch: usize) -> usize {
@@ -509,16 +522,11 @@ impl Engine {
             let step = |i: usize| {
                 let layer = &self.layers[i];
                 let shape = layer.shape;
-                let (out_rows, out_pad) = shape.out_rows(self.layers.get(i + 1).map(|l| &l.shape));
                 qgemm::F32Step {
                     b: &self.packed[i],
                     lda: shape.stride * shape.cin,
                     m: shape.m_rows(batch),
-                    windows: batch,
-                    mpw: shape.m_per_window(),
-                    l_out: shape.l_out,
-                    out_rows,
-                    out_pad,
+                    rows: shape.row_map(batch, self.layers.get(i + 1).map(|l| &l.shape)),
                 }
             };
             qgemm::run_layers_f32(
@@ -571,10 +579,9 @@ impl Engine {
                 None => matmul(d, Accum::Replace, a, w, 1.0f32, par),
             }
             // Epilogue: bias + ReLU into the next layer's padded input (or the head's).
-            let (next_rows, next_pad) = match self.layers.get(i + 1) {
-                Some(n) => (n.shape.rows, n.shape.padding),
-                None => (layer.shape.l_out, 0),
-            };
+            let (next_rows, next_pad) = layer
+                .shape
+                .out_rows(self.layers.get(i + 1).map(|l| &l.shape));
             let next = &mut tail[0];
             let mpw = layer.shape.m_per_window();
             for b in 0..batch {

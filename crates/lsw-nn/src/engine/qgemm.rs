@@ -561,9 +561,72 @@ impl Drop for PoisonOnPanic<'_> {
     }
 }
 
+/// Where a layer's GEMM rows go: of `windows` windows of `mpw` rows of `C` each, window
+/// `w`'s row `r < l_out` (row `w * mpw + r` of `C`) is row `w * out_rows + out_pad + r`
+/// of the output buffer; the other rows are computed and dropped.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RowMap {
+    /// Windows in the batch.
+    pub(crate) windows: usize,
+    /// `C` rows per window.
+    pub(crate) mpw: usize,
+    /// Rows kept per window.
+    pub(crate) l_out: usize,
+    /// Rows per window of the output buffer.
+    pub(crate) out_rows: usize,
+    /// The output buffer's leading padding rows per window.
+    pub(crate) out_pad: usize,
+}
+
+impl RowMap {
+    /// The output row of `C` row `g`, if it is kept.
+    fn out_row(&self, g: usize) -> Option<usize> {
+        let w = g / self.mpw;
+        let r = g - w * self.mpw;
+        (w < self.windows && r < self.l_out).then(|| w * self.out_rows + self.out_pad + r)
+    }
+
+    /// Values of an output buffer of `n` columns that the kept rows reach.
+    fn out_len(&self, n: usize) -> usize {
+        ((self.windows - 1) * self.out_rows + self.out_pad + self.l_out) * n
+    }
+
+    /// The map is consistent with a GEMM of `m` rows: every window's kept rows lie
+    /// inside `C`, and each window's padding and kept rows inside its output rows.
+    fn check(&self, m: usize) -> Result<()> {
+        if self.windows == 0
+            || self.mpw == 0
+            || self.l_out > self.mpw
+            || (self.windows - 1) * self.mpw + self.l_out > m
+        {
+            return Err(NnError::invalid(
+                "windows",
+                self.windows as f64,
+                "the windows' rows must lie inside the GEMM's",
+            ));
+        }
+        if self.out_pad + self.l_out > self.out_rows {
+            return Err(NnError::invalid(
+                "out_rows",
+                self.out_rows as f64,
+                "must hold the padding and the kept rows",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `A` (a slice of `a_len`) holds the `m` rows of `kdim` at stride `lda`.
+fn check_a(m: usize, lda: usize, kdim: usize, a_len: usize) -> Result<()> {
+    if m > 0 {
+        let need = (m - 1).saturating_mul(lda).saturating_add(kdim);
+        check_len_at_least("a", need, a_len)?;
+    }
+    Ok(())
+}
+
 /// One layer of [`run_layers`]: `C[m, n] = A * B` on the layer's input buffer, then the
-/// epilogue of the first `l_out` of every window's `mpw` rows of `C` (of `windows`)
-/// into the next buffer, where window `w`'s row `r` is row `w * out_rows + out_pad + r`.
+/// epilogue of the kept rows of `C` into the next buffer (`rows`).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct LayerStep<'a> {
     /// The weights (`n = b.n()` output channels).
@@ -578,23 +641,8 @@ pub(crate) struct LayerStep<'a> {
     pub(crate) mult: &'a [f32],
     /// See [`requantise_u8`].
     pub(crate) add: &'a [f32],
-    /// Windows in the batch.
-    pub(crate) windows: usize,
-    /// `C` rows per window.
-    pub(crate) mpw: usize,
-    /// Rows kept per window.
-    pub(crate) l_out: usize,
-    /// Rows per window of the output buffer.
-    pub(crate) out_rows: usize,
-    /// The output buffer's leading padding rows per window.
-    pub(crate) out_pad: usize,
-}
-
-impl LayerStep<'_> {
-    /// Values of the output buffer the epilogue reaches.
-    fn out_span(&self) -> usize {
-        ((self.windows - 1) * self.out_rows + self.out_pad + self.l_out) * self.b.n
-    }
+    /// Where the rows of `C` go.
+    pub(crate) rows: RowMap,
 }
 
 /// A buffer's base and length, shared by [`run_layers`]'s participants.
@@ -655,33 +703,17 @@ pub(crate) fn run_layers<'a>(
         ] {
             crate::error::check_len(name, n, len)?;
         }
-        if s.windows == 0 || s.l_out > s.mpw || (s.windows - 1) * s.mpw + s.l_out > s.m {
-            return Err(NnError::invalid(
-                "windows",
-                s.windows as f64,
-                "the windows' rows must lie inside the GEMM's",
-            ));
-        }
-        if s.out_pad + s.l_out > s.out_rows && s.windows > 1 {
-            return Err(NnError::invalid(
-                "out_rows",
-                s.out_rows as f64,
-                "must hold the padding and the kept rows",
-            ));
-        }
+        s.rows.check(s.m)?;
         check_len_at_least("dst", s.m.saturating_mul(n), dst.len())?;
         let a = &acts[i];
-        if s.m > 0 {
-            let need = (s.m - 1).saturating_mul(s.lda).saturating_add(s.b.kdim);
-            check_len_at_least("a", need, a.len())?;
-        }
+        check_a(s.m, s.lda, s.b.kdim, a.len())?;
         fast[i] = fast_rows(kernel, a.len(), s.lda, s.b.kdim, s.m);
         let out_len = if i + 1 < n_steps {
             acts[i + 1].len()
         } else {
             head.len()
         };
-        check_len_at_least("out", s.out_span(), out_len)?;
+        check_len_at_least("out", s.rows.out_len(n), out_len)?;
     }
     let mut bufs = [Buf(std::ptr::null_mut::<u8>(), 0); MAX_STEPS];
     for (b, v) in bufs.iter_mut().zip(acts.iter_mut()) {
@@ -823,11 +855,7 @@ impl Pass<'_, '_> {
                     comp: s.comp.as_ptr(),
                     mult: s.mult.as_ptr(),
                     add: s.add.as_ptr(),
-                    windows: s.windows,
-                    mpw: s.mpw,
-                    l_out: s.l_out,
-                    out_rows: s.out_rows,
-                    out_pad: s.out_pad,
+                    rows: s.rows,
                 };
                 // Rows `..simd` on the SIMD kernel; AMX applies the epilogue itself.
                 let simd = if self.kernel == Kernel::Portable {
@@ -918,8 +946,9 @@ fn portable_row(a: &[u8], lda: usize, b: &PackedB, r: usize, cols: Range<usize>,
     }
 }
 
-/// The epilogue the AMX kernel applies to each block of `C` while it is in the L1 cache,
-/// instead of storing `C` (one [`LayerStep`]'s output mapping, as raw parts).
+/// A [`LayerStep`]'s epilogue as raw parts: what the AMX kernel applies to each block
+/// of `C` while it is in the L1 cache, instead of storing `C`, and the other kernels to
+/// each row of `C`.
 #[derive(Clone, Copy)]
 struct Fused {
     /// The next layer's `u8` input, or (last layer) the head's f32 input.
@@ -929,11 +958,7 @@ struct Fused {
     comp: *const i32,
     mult: *const f32,
     add: *const f32,
-    windows: usize,
-    mpw: usize,
-    l_out: usize,
-    out_rows: usize,
-    out_pad: usize,
+    rows: RowMap,
 }
 
 /// [`Fused::out`].
@@ -946,10 +971,7 @@ enum FusedOut {
 impl Fused {
     /// Where row `g` of `C` goes in `out` (its first value), if it is kept.
     fn out_row(&self, g: usize) -> Option<usize> {
-        let w = g / self.mpw;
-        let r = g - w * self.mpw;
-        (w < self.windows && r < self.l_out)
-            .then(|| (w * self.out_rows + self.out_pad + r) * self.n)
+        self.rows.out_row(g).map(|r| r * self.n)
     }
 
     /// The epilogue of `acc` (`C` row `g`, columns `col0..col0 + acc.len()`).
@@ -1083,8 +1105,7 @@ impl PackedF32 {
 }
 
 /// One layer of [`run_layers_f32`]: `C[m, n] = A * B`, then `max(C + bias, 0)` of the
-/// first `l_out` of every window's `mpw` rows into the next buffer, where window `w`'s
-/// row `r` is row `w * out_rows + out_pad + r` (as [`LayerStep`]).
+/// kept rows into the next buffer (`rows`).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct F32Step<'a> {
     /// Weights and bias.
@@ -1093,26 +1114,8 @@ pub(crate) struct F32Step<'a> {
     pub(crate) lda: usize,
     /// GEMM rows.
     pub(crate) m: usize,
-    /// Windows in the batch.
-    pub(crate) windows: usize,
-    /// `C` rows per window.
-    pub(crate) mpw: usize,
-    /// Rows kept per window.
-    pub(crate) l_out: usize,
-    /// Rows per window of the output buffer.
-    pub(crate) out_rows: usize,
-    /// The output buffer's leading padding rows per window.
-    pub(crate) out_pad: usize,
-}
-
-impl F32Step<'_> {
-    /// Where row `g` of `C` goes in the output buffer (its first value), if it is kept.
-    fn out_row(&self, g: usize) -> Option<usize> {
-        let w = g / self.mpw;
-        let r = g - w * self.mpw;
-        (w < self.windows && r < self.l_out)
-            .then(|| (w * self.out_rows + self.out_pad + r) * self.b.n)
-    }
+    /// Where the rows of `C` go.
+    pub(crate) rows: RowMap,
 }
 
 /// The f32 convolutions of a network in one call, on the AVX-512 f32 kernel: layer `i`
@@ -1151,28 +1154,9 @@ pub(crate) fn run_layers_f32<'a>(
     crate::error::check_len("acts", n_steps + 1, acts.len())?;
     for i in 0..n_steps {
         let s = step(i);
-        if s.windows == 0
-            || s.mpw == 0
-            || s.l_out > s.mpw
-            || (s.windows - 1) * s.mpw + s.l_out > s.m
-        {
-            return Err(NnError::invalid(
-                "windows",
-                s.windows as f64,
-                "the windows' rows must lie inside the GEMM's",
-            ));
-        }
-        if s.out_pad + s.l_out > s.out_rows {
-            return Err(NnError::invalid(
-                "out_rows",
-                s.out_rows as f64,
-                "must hold the padding and the kept rows",
-            ));
-        }
-        let need = (s.m - 1).saturating_mul(s.lda).saturating_add(s.b.kdim);
-        check_len_at_least("a", need, acts[i].len())?;
-        let span = ((s.windows - 1) * s.out_rows + s.out_pad + s.l_out) * s.b.n;
-        check_len_at_least("out", span, acts[i + 1].len())?;
+        s.rows.check(s.m)?;
+        check_a(s.m, s.lda, s.b.kdim, acts[i].len())?;
+        check_len_at_least("out", s.rows.out_len(s.b.n), acts[i + 1].len())?;
         if s.b.kdim > KC_F32 {
             check_len_at_least("dst", s.m.saturating_mul(s.b.n), dst.len())?;
         }
@@ -1227,7 +1211,7 @@ impl PassF32<'_, '_> {
                             let mut dst = [std::ptr::null_mut::<f32>(); MR_F32];
                             if last {
                                 for (r, d) in dst.iter_mut().take(mr).enumerate() {
-                                    if let Some(at) = s.out_row(r0 + r) {
+                                    if let Some(at) = s.rows.out_row(r0 + r).map(|o| o * s.b.n) {
                                         // SAFETY: `run_layers_f32` checked that the
                                         // output buffer holds every kept row, so
                                         // `at + col0 + ncols` is inside it. Only the
