@@ -207,10 +207,11 @@ fn int8_tracks_f32_and_is_identical_across_kernels() {
     }
 }
 
-/// The team's split by column panels: 130 channels are three panels, the last one
-/// partial, and with 4 threads one thread has no panel at all; an odd depth and odd
-/// batches. Every kernel and thread count gives the one-thread portable result, bit for
-/// bit.
+/// The team's split by column panels (AMX, and every kernel's layers with few rows) and
+/// by rows: 130 channels are three panels, the last one partial, and with 4 threads one
+/// thread has no panel at all; an odd depth and odd batches, so that some layers are
+/// shared by rows and some by panels. Every kernel and thread count gives the
+/// one-thread portable result, bit for bit.
 #[test]
 fn team_passes_equal_one_thread_on_odd_widths() {
     let cfg = CnnConfig {

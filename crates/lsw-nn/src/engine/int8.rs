@@ -40,10 +40,11 @@
 //! of the column panels for all rows, so each thread streams only its part of the
 //! weights (on this pool's 2-core Xeon the paper network's two halves of the int8
 //! weights stay in the two L2 caches); on the other kernels it is a part of the rows
-//! for all columns, so each thread reads mostly the activations it wrote itself. The
+//! for all columns, so each thread reads mostly the activations it wrote itself (a
+//! layer with few rows, bound by streaming its weights, shares its panels instead). The
 //! result is bit for bit the one-thread result. With AMX the epilogue runs on each
-//! 32 x 32 block of accumulators while it is in the L1 cache, so the `i32` results are
-//! never stored. Every buffer lives in the [`Int8Workspace`] (with 64 bytes of slack so
+//! 32 x 32 block of accumulators while it is in the L1 cache, and with VNNI on the
+//! registers of the last `K` block, so the `i32` results are never stored. Every buffer lives in the [`Int8Workspace`] (with 64 bytes of slack so
 //! that every GEMM row takes the SIMD path): [`Int8Engine::forward`] allocates nothing
 //! itself (rayon's spawned jobs aside, with `threads > 1`).
 //!

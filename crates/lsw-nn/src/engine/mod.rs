@@ -33,7 +33,8 @@
 //! one strided view, and the few rows between windows are computed and discarded. On
 //! the AVX-512 kernel the threads are a team (the caller and `threads - 1` pool
 //! workers) that shares each layer by its rows (each thread then reads mostly the
-//! activations it wrote itself), meets at a spinning barrier between layers and wakes
+//! activations it wrote itself; a layer with few rows, bound by streaming its weights,
+//! by its column panels instead), meets at a spinning barrier between layers and wakes
 //! the pool once per pass, as the int8 engine does; on faer,
 //! faer splits each GEMM over the engine's rayon pool. The forward pass itself never
 //! touches candle.

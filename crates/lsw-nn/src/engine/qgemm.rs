@@ -1,8 +1,8 @@
 //! The int8 GEMM of [`crate::engine::int8`]: `u8` activations times `s8` weights, exact
 //! `i32` results, with the kernel chosen at run time by CPUID; the AVX-512 f32 kernel of
 //! [`crate::engine::Engine`]; and the whole forward passes of both engines on a thread
-//! team (`run_layers`, `run_layers_f32`), whose threads write disjoint column panels of
-//! shared buffers between barriers.
+//! team (`run_layers`, `run_layers_f32`), whose threads write disjoint rows or column
+//! panels of shared buffers between barriers.
 //!
 //! This is the one module of the workspace that may use `unsafe` (the workspace denies
 //! `unsafe_code`): the x86-64 kernels are SIMD intrinsics (`#[target_feature]`
@@ -356,6 +356,33 @@ fn split(range: Range<usize>, parts: usize) -> impl Iterator<Item = Range<usize>
     })
 }
 
+/// Rows per thread below which a team pass shares a layer by its column panels instead
+/// of its rows. Rows keep each thread on the activations it wrote itself; but a layer
+/// with few rows (the paper network's last four at batch 1: 60, 30, 15 and 8) is bound
+/// by streaming its weights, which a panel share halves. Chosen from the per-layer
+/// minimum times of 2-thread f32 passes on the paper network (thresholds 0, 8, 16, 32
+/// and 64; `docs/benchmarks.md`).
+const PANEL_SHARE_ROWS: usize = 32;
+
+/// Share `p` of `parts` of a layer of `m` rows and `panels` column panels, as
+/// `(panels, rows)`: by panels (every row) when `by_panels` or when the rows are too
+/// few to share, else by rows (every panel). `None` when share `p` is empty.
+fn layer_share(
+    m: usize,
+    panels: usize,
+    parts: usize,
+    p: usize,
+    by_panels: bool,
+) -> Option<(Range<usize>, Range<usize>)> {
+    if m == 0 {
+        None
+    } else if by_panels || m < parts * PANEL_SHARE_ROWS {
+        split(0..panels, parts).nth(p).map(|c| (c, 0..m))
+    } else {
+        split(0..m, parts).nth(p).map(|r| (0..panels, r))
+    }
+}
+
 /// The portable kernel on rows `row0..` of `A` into `c` (`c.len() / n` rows), on `pool`
 /// when given, split by rows.
 fn portable_threads(
@@ -666,7 +693,10 @@ unsafe impl<T> Sync for Buf<T> {}
 /// of the rows for all columns (each thread then reads mostly the activations it wrote:
 /// on VNNI this measured 0.48-0.52 ms per paper-network window on 2 threads against
 /// 0.60-0.83 ms with the panels shared, four interleaved runs each, one outlier of
-/// 0.69 aside).
+/// 0.69 aside), except in a layer with fewer than [`PANEL_SHARE_ROWS`] rows per thread,
+/// which shares its panels too (see [`layer_share`]). On AMX and VNNI the epilogue is
+/// applied to the finished sums in the kernel (AMX: each 32 x 32 block in L1; VNNI: the
+/// registers of the last `K` block), so their `i32` results are never stored.
 ///
 /// # Errors
 /// [`NnError::InvalidConfig`] for a kernel this machine lacks or more layers than
@@ -813,24 +843,17 @@ struct Pass<'p, 'a> {
 }
 
 impl Pass<'_, '_> {
-    /// Participant `p` of `parts`: every layer's share `p`. On AMX that is a share of the
-    /// column panels (each thread then streams only its part of the weights, which fits
-    /// its L2 cache); on the other kernels a share of the rows (each thread's rows of the
-    /// next layer then read mostly the rows it wrote itself, in its own cache).
+    /// Participant `p` of `parts`: every layer's share `p` ([`layer_share`]). On AMX that
+    /// is a share of the column panels (each thread then streams only its part of the
+    /// weights, which fits its L2 cache); on the other kernels a share of the rows (each
+    /// thread's rows of the next layer then read mostly the rows it wrote itself, in its
+    /// own cache), or of the panels in a layer with too few rows.
     fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
         for i in 0..self.n_steps {
             let s = (self.step)(i);
             let n = s.b.n;
-            let share = if self.kernel == Kernel::Amx {
-                split(0..s.b.panels, parts)
-                    .nth(p)
-                    .map(|panels| (panels, 0..s.m))
-            } else {
-                split(0..s.m, parts)
-                    .nth(p)
-                    .map(|rows| (0..s.b.panels, rows))
-            };
-            if let Some((panels, rows)) = share.filter(|_| s.m > 0) {
+            let share = layer_share(s.m, s.b.panels, parts, p, self.kernel == Kernel::Amx);
+            if let Some((panels, rows)) = share {
                 let cols = panels.start * NR..(panels.end * NR).min(n);
                 let fast = self.fast[i];
                 let a = self.acts[i];
@@ -868,6 +891,21 @@ impl Pass<'_, '_> {
                     // SAFETY: as above; AMX is available (`require`), rows `< fast`
                     // read inside `a`, and the epilogue writes our columns only.
                     unsafe { x86::run_amx_fused(a, s.lda, simd, s.b, panels, &fused) };
+                } else if self.kernel == Kernel::Avx512Vnni && !simd_rows.is_empty() {
+                    // SAFETY: as above; VNNI is available (`require`), rows `< fast`
+                    // read inside `a`, and the epilogue writes our rows only.
+                    unsafe {
+                        x86::run_vnni_fused(
+                            a,
+                            s.lda,
+                            simd_rows.clone(),
+                            s.b,
+                            panels,
+                            CPtr(self.dst.0),
+                            n,
+                            &fused,
+                        )
+                    };
                 } else if !simd_rows.is_empty() {
                     // SAFETY: as above; `kernel` is available (`require`), rows
                     // `< fast` read inside `a`.
@@ -896,7 +934,7 @@ impl Pass<'_, '_> {
                     };
                     portable(a, s.lda, s.b, rest.start, c);
                 } else {
-                    for r in rest {
+                    for r in rest.clone() {
                         // SAFETY: as above: row `r`'s columns `cols` of `C`.
                         let crow = unsafe {
                             std::slice::from_raw_parts_mut(
@@ -907,10 +945,12 @@ impl Pass<'_, '_> {
                         portable_row(a, s.lda, s.b, r, cols.clone(), crow);
                     }
                 }
-                let done = if self.kernel == Kernel::Amx {
-                    simd
-                } else {
-                    rows.start
+                // The rows whose epilogue is still to apply: AMX and VNNI applied it
+                // to theirs (`rest` is what the portable kernel computed).
+                let done = match self.kernel {
+                    Kernel::Amx => simd,
+                    Kernel::Avx512Vnni => rest.start,
+                    _ => rows.start,
                 };
                 for g in done..rows.end {
                     // SAFETY: as above: our share of `C` row `g`, and of its row of
@@ -959,6 +999,16 @@ struct Fused {
     mult: *const f32,
     add: *const f32,
     rows: RowMap,
+}
+
+/// A [`Fused`] epilogue placed on a tile of `C`: the tile's first row is GEMM row `row`
+/// and its first column is column `col`.
+#[derive(Clone, Copy)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+struct FusedAt<'f> {
+    fused: &'f Fused,
+    row: usize,
+    col: usize,
 }
 
 /// [`Fused::out`].
@@ -1123,8 +1173,8 @@ pub(crate) struct F32Step<'a> {
 /// last into the head's input `acts[n_steps]`), from the accumulator registers. `k`
 /// runs in blocks of [`KC_F32`] (each panel's block of weights stays in the L1 cache);
 /// between blocks the partial sums wait in `dst` (`[m][n]`, needed only when `kdim`
-/// takes more than one block). With a `team`, its threads share every layer by rows,
-/// as [`run_layers`] does off AMX.
+/// takes more than one block). With a `team`, its threads share every layer by rows
+/// (by panels in a layer with too few rows), as [`run_layers`] does off AMX.
 ///
 /// # Errors
 /// [`NnError::InvalidConfig`] without AVX-512F or for more layers than
@@ -1187,19 +1237,21 @@ struct PassF32<'p, 'a> {
 }
 
 impl PassF32<'_, '_> {
-    /// Participant `p` of `parts`: every layer's share `p` of the rows, all columns (so
-    /// each thread's rows of the next layer read mostly the rows it wrote itself; the
-    /// f32 weights outgrow the L2 cache even when shared by columns, and measured
-    /// 2.24-2.88 ms per paper-network window on 2 threads against 2.58-3.10 ms with the
-    /// columns shared, four interleaved runs each).
+    /// Participant `p` of `parts`: every layer's share `p` ([`layer_share`]): of the
+    /// rows, all columns (so each thread's rows of the next layer read mostly the rows
+    /// it wrote itself; the f32 weights outgrow the L2 cache even when shared by
+    /// columns, and measured 2.24-2.88 ms per paper-network window on 2 threads against
+    /// 2.58-3.10 ms with the columns shared in every layer, four interleaved runs each);
+    /// of the panels, all rows, in a layer with fewer than [`PANEL_SHARE_ROWS`] rows per
+    /// thread, which is bound by streaming its weights.
     fn participant(&self, p: usize, parts: usize, barrier: Option<&SpinBarrier>) {
         for i in 0..self.n_steps {
             let s = (self.step)(i);
-            if let Some(rows) = split(0..s.m, parts).nth(p) {
+            if let Some((panels, rows)) = layer_share(s.m, s.b.panels, parts, p, false) {
                 let (a, out) = (self.acts[i], self.acts[i + 1]);
                 let kdim = s.b.kdim;
                 let blocks = kdim.div_ceil(KC_F32);
-                for panel in 0..s.b.panels {
+                for panel in panels {
                     let col0 = panel * NR;
                     let ncols = (s.b.n - col0).min(NR);
                     for kb in 0..blocks {
@@ -1226,9 +1278,9 @@ impl PassF32<'_, '_> {
                             // in this phase; the panel holds `kdim * 64` values and the
                             // bias 64; `dst` (checked above) and, when `kdim` takes more
                             // than one block, `dst_c` (checked to hold `m * n`) are
-                            // touched only in the output rows of our rows and in our
-                            // rows, which no other participant writes and nobody reads
-                            // in this phase.
+                            // touched only in our share (`rows` x the columns of
+                            // `panels`) and in its output rows' same columns, which no
+                            // other participant writes and nobody reads in this phase.
                             unsafe {
                                 let tile = F32Tile {
                                     a: a.0.add(r0 * s.lda + k0),
@@ -1313,6 +1365,19 @@ mod x86 {
         _: &super::Fused,
     ) {
     }
+    /// Never called: no VNNI here.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn run_vnni_fused(
+        _: &[u8],
+        _: usize,
+        _: Range<usize>,
+        _: &PackedB,
+        _: Range<usize>,
+        _: CPtr,
+        _: usize,
+        _: &super::Fused,
+    ) {
+    }
     /// Never called: no SIMD kernel is available here.
     pub(super) unsafe fn run(
         _: Kernel,
@@ -1335,7 +1400,7 @@ mod x86 {
     use std::ops::Range;
     use std::sync::OnceLock;
 
-    use super::{CPtr, F32Tile, Fused, FusedOut, Kernel, PackedB, KC, NR};
+    use super::{CPtr, F32Tile, Fused, FusedAt, FusedOut, Kernel, PackedB, KC, NR};
 
     pub(super) fn has_avx2() -> bool {
         is_x86_feature_detected!("avx2")
@@ -1450,7 +1515,7 @@ mod x86 {
                 for p in panels {
                     let bp = b.panel(p).as_ptr() as *const i8;
                     let cols = (b.n - p * NR).min(NR);
-                    vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols);
+                    vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols, None);
                 }
             }
             Kernel::Avx2 => {
@@ -1467,6 +1532,43 @@ mod x86 {
 
     pub(super) fn has_avx512f() -> bool {
         is_x86_feature_detected!("avx512f")
+    }
+
+    /// [`run`] on [`Kernel::Avx512Vnni`] with `fused`'s epilogue applied to the finished
+    /// sums in the registers instead of storing them (`C` then only holds the partial
+    /// sums between `K` blocks; `C` row `g` is row `g` of the whole GEMM).
+    ///
+    /// # Safety
+    /// As [`run`], with AVX-512 F/BW/VNNI present; and as [`Fused::apply`] for the
+    /// `(rows, panels)` part.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn run_vnni_fused(
+        a: &[u8],
+        lda: usize,
+        rows: Range<usize>,
+        b: &PackedB,
+        panels: Range<usize>,
+        c: CPtr,
+        ldc: usize,
+        fused: &Fused,
+    ) {
+        if rows.is_empty() {
+            return;
+        }
+        let ap = a.as_ptr().add(rows.start * lda);
+        let cp = c.0.add(rows.start * ldc);
+        let m = rows.end - rows.start;
+        let kq_used = b.kdim.div_ceil(4);
+        for p in panels {
+            let bp = b.panel(p).as_ptr() as *const i8;
+            let cols = (b.n - p * NR).min(NR);
+            let at = FusedAt {
+                fused,
+                row: rows.start,
+                col: p * NR,
+            };
+            vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols, Some(at));
+        }
     }
 
     /// [`run`] on [`Kernel::Amx`], rows `0..m`, with `fused`'s epilogue instead of
@@ -1670,6 +1772,7 @@ mod x86 {
         c: *mut i32,
         ldc: usize,
         cols: usize,
+        fused: Option<FusedAt<'_>>,
     ) {
         let mut masks = [0u16; 4];
         for (g, mask) in masks.iter_mut().enumerate() {
@@ -1680,6 +1783,8 @@ mod x86 {
         while kb < kq_used {
             let kc = KC.min(kq_used - kb);
             let acc = kb > 0;
+            // The last `K` block applies the epilogue from the registers, if fused.
+            let last = if kb + kc == kq_used { fused } else { None };
             let mut r = 0;
             while r < m {
                 let mr = MR_VNNI.min(m - r);
@@ -1689,13 +1794,17 @@ mod x86 {
                 let ap = a.add(r * lda + kb * 4);
                 let bp = b.add(kb * 256);
                 let cp = c.add(r * ldc);
+                let f = last.map(|f| FusedAt {
+                    row: f.row + r,
+                    ..f
+                });
                 match mr {
-                    6 => vnni_tile::<6>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
-                    5 => vnni_tile::<5>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
-                    4 => vnni_tile::<4>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
-                    3 => vnni_tile::<3>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
-                    2 => vnni_tile::<2>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
-                    _ => vnni_tile::<1>(ap, lda, bp, kc, cp, ldc, masks, acc, pf),
+                    6 => vnni_tile::<6>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
+                    5 => vnni_tile::<5>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
+                    4 => vnni_tile::<4>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
+                    3 => vnni_tile::<3>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
+                    2 => vnni_tile::<2>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
+                    _ => vnni_tile::<1>(ap, lda, bp, kc, cp, ldc, masks, acc, pf, f),
                 }
                 r += mr;
             }
@@ -1703,10 +1812,13 @@ mod x86 {
         }
     }
 
-    /// `MR` rows x 64 columns over `kc` quads; adds to `C` when `accumulate`.
+    /// `MR` rows x 64 columns over `kc` quads, starting from the partial sums in `C`
+    /// when `accumulate`; stores the sums into `C`, or with `fused` applies its
+    /// epilogue to them (rows `fused.row..`, columns `fused.col..`) instead.
     ///
     /// # Safety
-    /// As [`vnni_panel`], for `MR` rows and `kc` quads.
+    /// As [`vnni_panel`], for `MR` rows and `kc` quads; with `fused`, as
+    /// [`Fused::apply`] for those rows and the unmasked columns.
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
     #[inline]
     #[allow(clippy::too_many_arguments)]
@@ -1720,6 +1832,7 @@ mod x86 {
         masks: [u16; 4],
         accumulate: bool,
         prefetch: bool,
+        fused: Option<FusedAt<'_>>,
     ) {
         let mut acc = [[_mm512_setzero_si512(); 4]; MR];
         for q in 0..kc {
@@ -1745,6 +1858,7 @@ mod x86 {
             }
         }
         for (r, row) in acc.iter().enumerate() {
+            let at = fused.map(|f| (f, f.fused.out_row(f.row + r)));
             for (g, (&v, &mask)) in row.iter().zip(&masks).enumerate() {
                 let p = c.add(r * ldc + g * 16);
                 let v = if accumulate {
@@ -1752,7 +1866,15 @@ mod x86 {
                 } else {
                     v
                 };
-                _mm512_mask_storeu_epi32(p, mask, v);
+                match at {
+                    None => _mm512_mask_storeu_epi32(p, mask, v),
+                    Some((f, Some(at))) => {
+                        let col = f.col + g * 16;
+                        fused16(f.fused, at + col, col, mask, v);
+                    }
+                    // A row the layer drops (the padding between windows).
+                    Some((_, None)) => {}
+                }
             }
         }
     }
@@ -1999,35 +2121,43 @@ mod x86 {
     }
 
     /// [`Fused::apply`] on 32 values at `acc` into `out` element `at` onwards (the
-    /// epilogue's columns `col0..col0 + 32`), inlined into the AMX kernel: the same
-    /// operations as [`requantise_avx512`] and [`dequantise_avx512`].
+    /// epilogue's columns `col0..col0 + 32`), inlined into the AMX kernel.
     ///
     /// # Safety
     /// AVX-512F present; as [`Fused::apply`] for those 32 columns; `acc` readable for 32.
     #[target_feature(enable = "avx512f")]
     #[inline]
     unsafe fn fused32(f: &Fused, at: usize, col0: usize, acc: *const i32) {
-        let (zero, hi, half) = (
-            _mm512_setzero_ps(),
-            _mm512_set1_ps(255.0),
-            _mm512_set1_ps(0.5),
-        );
         for h in [0usize, 16] {
             let a = _mm512_loadu_si512(acc.add(h) as *const __m512i);
-            let c = _mm512_loadu_si512(f.comp.add(col0 + h) as *const __m512i);
-            let x = _mm512_cvtepi32_ps(_mm512_sub_epi32(a, c));
-            let y = _mm512_add_ps(
-                _mm512_mul_ps(x, _mm512_loadu_ps(f.mult.add(col0 + h))),
-                _mm512_loadu_ps(f.add.add(col0 + h)),
-            );
-            match f.out {
-                FusedOut::U8(p) => {
-                    let y = _mm512_min_ps(_mm512_max_ps(y, zero), hi);
-                    let q = _mm512_cvttps_epi32(_mm512_add_ps(y, half));
-                    _mm_storeu_si128(p.add(at + h) as *mut __m128i, _mm512_cvtepi32_epi8(q));
-                }
-                FusedOut::F32(p) => _mm512_storeu_ps(p.add(at + h), _mm512_max_ps(y, zero)),
+            fused16(f, at + h, col0 + h, 0xffff, a);
+        }
+    }
+
+    /// [`Fused::apply`] on the lanes of `acc` that `mask` selects, the epilogue's columns
+    /// `col0..col0 + 16`, into `out` element `at` onwards: the same operations as
+    /// [`requantise_avx512`] and [`dequantise_avx512`], so the same bits. Lanes outside
+    /// `mask` are neither read from the epilogue's vectors nor written.
+    ///
+    /// # Safety
+    /// AVX-512F present; as [`Fused::apply`] for the selected columns.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn fused16(f: &Fused, at: usize, col0: usize, mask: __mmask16, acc: __m512i) {
+        let c = _mm512_maskz_loadu_epi32(mask, f.comp.add(col0));
+        let x = _mm512_cvtepi32_ps(_mm512_sub_epi32(acc, c));
+        let y = _mm512_add_ps(
+            _mm512_mul_ps(x, _mm512_maskz_loadu_ps(mask, f.mult.add(col0))),
+            _mm512_maskz_loadu_ps(mask, f.add.add(col0)),
+        );
+        let zero = _mm512_setzero_ps();
+        match f.out {
+            FusedOut::U8(p) => {
+                let y = _mm512_min_ps(_mm512_max_ps(y, zero), _mm512_set1_ps(255.0));
+                let q = _mm512_cvttps_epi32(_mm512_add_ps(y, _mm512_set1_ps(0.5)));
+                _mm512_mask_cvtepi32_storeu_epi8(p.add(at) as *mut i8, mask, q);
             }
+            FusedOut::F32(p) => _mm512_mask_storeu_ps(p.add(at), mask, _mm512_max_ps(y, zero)),
         }
     }
 
