@@ -893,7 +893,8 @@ impl Pass<'_, '_> {
                     unsafe { x86::run_amx_fused(a, s.lda, simd, s.b, panels, &fused) };
                 } else if self.kernel == Kernel::Avx512Vnni && !simd_rows.is_empty() {
                     // SAFETY: as above; VNNI is available (`require`), rows `< fast`
-                    // read inside `a`, and the epilogue writes our rows only.
+                    // read inside `a`, and the epilogue writes our share only (`rows`
+                    // x the columns of `panels`; masked stores in a partial panel).
                     unsafe {
                         x86::run_vnni_fused(
                             a,
