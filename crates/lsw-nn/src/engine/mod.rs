@@ -39,7 +39,8 @@
 //! faer splits each GEMM over the engine's rayon pool. The forward pass itself never
 //! touches candle.
 //!
-//! Allocation: [`Workspace::new`] allocates every intermediate buffer and
+//! Allocation: [`Workspace::new`] allocates every intermediate buffer (each used from
+//! its first 64-byte-aligned element on, as in the int8 workspace) and
 //! [`Engine::forward`] creates no `Vec` or other heap object itself (its error values
 //! aside, and rayon's spawned job with `threads > 1`). faer's GEMM packs its operands
 //! into a thread-local buffer that it allocates on its first call on each thread, so on
@@ -240,7 +241,7 @@ impl Workspace {
         let mut acts: Vec<Vec<f32>> = engine
             .layers
             .iter()
-            .map(|l| vec![0.0; l.shape.input_len(max_batch)])
+            .map(|l| vec![0.0; l.shape.input_len(max_batch) + align_slack::<f32>()])
             .collect();
         let dst_len = engine
             .layers
@@ -248,12 +249,16 @@ impl Workspace {
             .map(|l| l.shape.m_rows(max_batch) * l.shape.cout)
             .max()
             .unwrap_or(0);
-        acts.push(vec![0.0; max_batch * engine.head_w.len() / N_CLASSES]);
+        acts.push(vec![
+            0.0;
+            max_batch * engine.head_w.len() / N_CLASSES
+                + align_slack::<f32>()
+        ]);
         Self {
             max_batch,
             geometry: engine.layers.iter().map(|l| l.shape).collect(),
             acts,
-            dst: vec![0.0; dst_len],
+            dst: vec![0.0; dst_len + align_slack::<f32>()],
         }
     }
 
@@ -507,7 +512,7 @@ impl Engine {
     fn run(&self, input: &[f32], batch: usize, ws: &mut Workspace, out: &mut [f32]) -> Result<()> {
         // Input [b][c][t] -> time-major padded rows of layer 1 (padding rows stay zero).
         if let Some(first) = self.layers.first() {
-            let a0 = &mut ws.acts[0];
+            let a0 = aligned_mut(&mut ws.acts[0]);
             let cin = first.shape.cin;
             for (b, win) in input.chunks_exact(self.window_len()).enumerate() {
                 let base = (b * first.shape.rows + first.shape.padding) * cin;
@@ -534,7 +539,7 @@ impl Engine {
                 self.layers.len(),
                 &step,
                 &mut ws.acts,
-                &mut ws.dst,
+                aligned_mut(&mut ws.dst),
                 self.team.as_deref(),
             )?;
         } else {
@@ -543,7 +548,7 @@ impl Engine {
         // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
         let h = self.head_w.len() / N_CLASSES;
         let (w0, w1) = self.head_w.split_at(h);
-        let x_all = &ws.acts[self.layers.len()];
+        let x_all = aligned(&ws.acts[self.layers.len()]);
         for (b, p) in out.iter_mut().enumerate() {
             let x = &x_all[b * h..(b + 1) * h];
             let l0 = dot(w0, x) + self.head_b[0];
@@ -565,7 +570,7 @@ impl Engine {
             let kc = layer.shape.kernel * layer.shape.cin;
             let cout = layer.shape.cout;
             let (head, tail) = ws.acts.split_at_mut(i + 1);
-            let src = &head[i][..layer.shape.input_len(batch)];
+            let src = &aligned(&head[i])[..layer.shape.input_len(batch)];
             let dst = &mut ws.dst[..m * cout];
             let a = MatRef::from_row_major_slice_with_stride(
                 src,
@@ -583,7 +588,7 @@ impl Engine {
             let (next_rows, next_pad) = layer
                 .shape
                 .out_rows(self.layers.get(i + 1).map(|l| &l.shape));
-            let next = &mut tail[0];
+            let next = aligned_mut(&mut tail[0]);
             let mpw = layer.shape.m_per_window();
             for b in 0..batch {
                 let src_rows = &ws.dst[b * mpw * cout..(b * mpw + layer.shape.l_out) * cout];
@@ -603,6 +608,40 @@ impl Engine {
 }
 
 /// A dot product with 16 independent accumulators (vectorisable).
+/// Bytes to which the workspaces align their buffers: one cache line, and the row of an
+/// AMX tile.
+const ALIGN: usize = 64;
+
+/// Elements of `T` that a workspace allocates beyond a buffer's length, so that
+/// [`aligned`] can start it on an [`ALIGN`]-byte boundary. Without that, a heap buffer
+/// starts 16 bytes past one here: every 64-byte row of an AMX tile load then spans two
+/// cache lines, and in a team pass the line at the border of two threads' columns is
+/// written by both cores.
+const fn align_slack<T>() -> usize {
+    ALIGN / std::mem::size_of::<T>()
+}
+
+/// Where [`aligned`] starts `v`: its first element on an [`ALIGN`]-byte boundary, or 0
+/// if none lies within the slack (then correct, only slower).
+fn align_offset<T>(v: &[T]) -> usize {
+    match v.as_ptr().align_offset(ALIGN) {
+        off if off < align_slack::<T>() && off <= v.len() => off,
+        _ => 0,
+    }
+}
+
+/// `v` from its first [`ALIGN`]-byte-aligned element (see [`align_slack`]). A clone of
+/// a workspace lies elsewhere in memory, so the offset is found on every use.
+pub(crate) fn aligned<T>(v: &[T]) -> &[T] {
+    &v[align_offset(v)..]
+}
+
+/// [`aligned`], mutable.
+pub(crate) fn aligned_mut<T>(v: &mut [T]) -> &mut [T] {
+    let off = align_offset(v);
+    &mut v[off..]
+}
+
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 16];
     let ca = a.chunks_exact(16);
@@ -657,4 +696,45 @@ pub(crate) fn check_forward(a: ForwardArgs, input: &[f32], out: &[f32]) -> Resul
     check_len("input", a.batch.saturating_mul(a.window_len), input.len())?;
     check_len("out", a.batch, out.len())?;
     Ok(check_finite("input", input)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{align_slack, aligned, aligned_mut, ALIGN};
+
+    /// Whatever the allocator returns, a buffer allocated with the slack is aligned from
+    /// [`aligned`] on and still holds the length asked for; and it is the same memory.
+    fn check<T: Copy + Default>() {
+        let need = 1000;
+        let big = vec![T::default(); need + 2 * align_slack::<T>() + 16];
+        for start in 0..align_slack::<T>() + 8 {
+            let v = &big[start..start + need + align_slack::<T>()];
+            let a = aligned(v);
+            assert_eq!(a.as_ptr() as usize % ALIGN, 0, "start {start}");
+            assert!(a.len() >= need, "start {start}: {} < {need}", a.len());
+            let off = v.len() - a.len();
+            assert!(std::ptr::eq(a.as_ptr(), v[off..].as_ptr()));
+        }
+        let mut m = vec![T::default(); need + align_slack::<T>()];
+        let p = aligned_mut(&mut m).as_ptr();
+        assert_eq!(p as usize % ALIGN, 0);
+    }
+
+    #[test]
+    fn aligned_views_start_on_a_cache_line_and_keep_the_length() {
+        check::<u8>();
+        check::<i32>();
+        check::<f32>();
+    }
+
+    #[test]
+    fn a_slice_too_short_to_reach_a_cache_line_is_kept_whole() {
+        let big = vec![0u8; 4 * ALIGN];
+        // A start one byte past a line: the next line is 63 bytes on, past a 2-byte slice.
+        let s = (0..ALIGN)
+            .find(|&s| (big.as_ptr() as usize + s) % ALIGN == 1)
+            .unwrap_or(1);
+        let short = &big[s..s + 2];
+        assert!(std::ptr::eq(aligned(short), short));
+    }
 }

@@ -47,6 +47,7 @@
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use super::{aligned, aligned_mut};
 use crate::error::{NnError, Result};
 
 /// Columns per packed panel of `B` (and per microkernel tile of the VNNI kernel).
@@ -735,11 +736,11 @@ pub(crate) fn run_layers<'a>(
         }
         s.rows.check(s.m)?;
         check_len_at_least("dst", s.m.saturating_mul(n), dst.len())?;
-        let a = &acts[i];
+        let a = aligned(&acts[i]);
         check_a(s.m, s.lda, s.b.kdim, a.len())?;
         fast[i] = fast_rows(kernel, a.len(), s.lda, s.b.kdim, s.m);
         let out_len = if i + 1 < n_steps {
-            acts[i + 1].len()
+            aligned(&acts[i + 1]).len()
         } else {
             head.len()
         };
@@ -747,6 +748,7 @@ pub(crate) fn run_layers<'a>(
     }
     let mut bufs = [Buf(std::ptr::null_mut::<u8>(), 0); MAX_STEPS];
     for (b, v) in bufs.iter_mut().zip(acts.iter_mut()) {
+        let v = aligned_mut(v);
         *b = Buf(v.as_mut_ptr(), v.len());
     }
     let dst = Buf(dst.as_mut_ptr(), dst.len());
@@ -1206,14 +1208,15 @@ pub(crate) fn run_layers_f32<'a>(
     for i in 0..n_steps {
         let s = step(i);
         s.rows.check(s.m)?;
-        check_a(s.m, s.lda, s.b.kdim, acts[i].len())?;
-        check_len_at_least("out", s.rows.out_len(s.b.n), acts[i + 1].len())?;
+        check_a(s.m, s.lda, s.b.kdim, aligned(&acts[i]).len())?;
+        check_len_at_least("out", s.rows.out_len(s.b.n), aligned(&acts[i + 1]).len())?;
         if s.b.kdim > KC_F32 {
             check_len_at_least("dst", s.m.saturating_mul(s.b.n), dst.len())?;
         }
     }
     let mut bufs = [Buf(std::ptr::null_mut::<f32>(), 0); MAX_STEPS + 1];
     for (b, v) in bufs.iter_mut().zip(acts.iter_mut()) {
+        let v = aligned_mut(v);
         *b = Buf(v.as_mut_ptr(), v.len());
     }
     let pass = PassF32 {
