@@ -613,10 +613,10 @@ impl Engine {
 const ALIGN: usize = 64;
 
 /// Elements of `T` that a workspace allocates beyond a buffer's length, so that
-/// [`aligned`] can start it on an [`ALIGN`]-byte boundary. Without that, a heap buffer
-/// starts 16 bytes past one here: every 64-byte row of an AMX tile load then spans two
-/// cache lines, and in a team pass the line at the border of two threads' columns is
-/// written by both cores.
+/// [`aligned`] can start it on an [`ALIGN`]-byte boundary. Without that, the heap
+/// buffers started 16 to 48 bytes past one here: every 64-byte row of an AMX tile load
+/// then spans two cache lines, and in a team pass the line at the border of two
+/// threads' columns is written by both cores.
 const fn align_slack<T>() -> usize {
     ALIGN / std::mem::size_of::<T>()
 }
