@@ -463,7 +463,7 @@ impl Int8Workspace {
             .enumerate()
             .map(|(i, l)| {
                 let fill = if i == 0 { ZERO_POINT_IN } else { 0 };
-                vec![fill; l.input_len(max_batch) + super::align_slack::<u8>()]
+                super::aligned_vec(fill, l.input_len(max_batch))
             })
             .collect();
         let dst_len = engine
@@ -476,8 +476,8 @@ impl Int8Workspace {
             max_batch,
             geometry: engine.layers.iter().map(|l| l.shape).collect(),
             acts,
-            head: vec![0.0; max_batch * engine.head_w.len() / 2 + super::align_slack::<f32>()],
-            dst: vec![0; dst_len + super::align_slack::<i32>()],
+            head: super::aligned_vec(0.0, max_batch * engine.head_w.len() / 2),
+            dst: super::aligned_vec(0, dst_len),
         }
     }
 

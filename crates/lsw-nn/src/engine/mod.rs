@@ -241,7 +241,7 @@ impl Workspace {
         let mut acts: Vec<Vec<f32>> = engine
             .layers
             .iter()
-            .map(|l| vec![0.0; l.shape.input_len(max_batch) + align_slack::<f32>()])
+            .map(|l| aligned_vec(0.0, l.shape.input_len(max_batch)))
             .collect();
         let dst_len = engine
             .layers
@@ -249,16 +249,15 @@ impl Workspace {
             .map(|l| l.shape.m_rows(max_batch) * l.shape.cout)
             .max()
             .unwrap_or(0);
-        acts.push(vec![
-            0.0;
-            max_batch * engine.head_w.len() / N_CLASSES
-                + align_slack::<f32>()
-        ]);
+        acts.push(aligned_vec(
+            0.0,
+            max_batch * engine.head_w.len() / N_CLASSES,
+        ));
         Self {
             max_batch,
             geometry: engine.layers.iter().map(|l| l.shape).collect(),
             acts,
-            dst: vec![0.0; dst_len + align_slack::<f32>()],
+            dst: aligned_vec(0.0, dst_len),
         }
     }
 
@@ -621,6 +620,11 @@ const fn align_slack<T>() -> usize {
     ALIGN / std::mem::size_of::<T>()
 }
 
+/// A workspace buffer of `len` values `fill`, with the slack [`aligned`] needs.
+fn aligned_vec<T: Clone>(fill: T, len: usize) -> Vec<T> {
+    vec![fill; len + align_slack::<T>()]
+}
+
 /// Where [`aligned`] starts `v`: its first element on an [`ALIGN`]-byte boundary, or 0
 /// if none lies within the slack (then correct, only slower).
 fn align_offset<T>(v: &[T]) -> usize {
@@ -700,7 +704,7 @@ pub(crate) fn check_forward(a: ForwardArgs, input: &[f32], out: &[f32]) -> Resul
 
 #[cfg(test)]
 mod tests {
-    use super::{align_slack, aligned, aligned_mut, ALIGN};
+    use super::{align_slack, aligned, aligned_mut, aligned_vec, ALIGN};
 
     /// Whatever the allocator returns, a buffer allocated with the slack is aligned from
     /// [`aligned`] on and still holds the length asked for; and it is the same memory.
@@ -715,9 +719,10 @@ mod tests {
             let off = v.len() - a.len();
             assert!(std::ptr::eq(a.as_ptr(), v[off..].as_ptr()));
         }
-        let mut m = vec![T::default(); need + align_slack::<T>()];
-        let p = aligned_mut(&mut m).as_ptr();
-        assert_eq!(p as usize % ALIGN, 0);
+        let mut m = aligned_vec(T::default(), need);
+        let a = aligned_mut(&mut m);
+        assert_eq!(a.as_ptr() as usize % ALIGN, 0);
+        assert!(a.len() >= need);
     }
 
     #[test]

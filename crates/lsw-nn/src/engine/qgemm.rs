@@ -323,7 +323,7 @@ pub fn qgemm(
         // `panels` and `rows` are inside `B` and `C` (`C` holds `fast * n` values); and
         // the jobs below write disjoint (panel, row) ranges of `C`, which nothing else
         // touches until they have all joined.
-        unsafe { x86::run(kernel, a, lda, rows, b, panels, cptr, b.n) }
+        unsafe { x86::run(kernel, a, lda, rows, b, panels, cptr, b.n, None) }
     };
     match pool {
         Some(pool) if threads > 1 => {
@@ -882,36 +882,18 @@ impl Pass<'_, '_> {
                     add: s.add.as_ptr(),
                     rows: s.rows,
                 };
-                // Rows `..simd` on the SIMD kernel; AMX applies the epilogue itself.
+                // Rows `..simd` on the SIMD kernel, which applies the epilogue itself.
                 let simd = if self.kernel == Kernel::Portable {
                     0
                 } else {
                     fast
                 };
                 let simd_rows = rows.start..simd.min(rows.end);
-                if self.kernel == Kernel::Amx && simd > 0 {
-                    // SAFETY: as above; AMX is available (`require`), rows `< fast`
-                    // read inside `a`, and the epilogue writes our columns only.
-                    unsafe { x86::run_amx_fused(a, s.lda, simd, s.b, panels, &fused) };
-                } else if self.kernel == Kernel::Avx512Vnni && !simd_rows.is_empty() {
-                    // SAFETY: as above; VNNI is available (`require`), rows `< fast`
-                    // read inside `a`, and the epilogue writes our share only (`rows`
-                    // x the columns of `panels`; masked stores in a partial panel).
-                    unsafe {
-                        x86::run_vnni_fused(
-                            a,
-                            s.lda,
-                            simd_rows.clone(),
-                            s.b,
-                            panels,
-                            CPtr(self.dst.0),
-                            n,
-                            &fused,
-                        )
-                    };
-                } else if !simd_rows.is_empty() {
+                if !simd_rows.is_empty() {
                     // SAFETY: as above; `kernel` is available (`require`), rows
-                    // `< fast` read inside `a`.
+                    // `< fast` read inside `a`, and the epilogue writes our share only
+                    // (`rows` x the columns of `panels`; masked stores in a partial
+                    // panel).
                     unsafe {
                         x86::run(
                             self.kernel,
@@ -922,6 +904,7 @@ impl Pass<'_, '_> {
                             panels,
                             CPtr(self.dst.0),
                             n,
+                            Some(&fused),
                         )
                     };
                 }
@@ -948,14 +931,8 @@ impl Pass<'_, '_> {
                         portable_row(a, s.lda, s.b, r, cols.clone(), crow);
                     }
                 }
-                // The rows whose epilogue is still to apply: AMX and VNNI applied it
-                // to theirs (`rest` is what the portable kernel computed).
-                let done = match self.kernel {
-                    Kernel::Amx => simd,
-                    Kernel::Avx512Vnni => rest.start,
-                    _ => rows.start,
-                };
-                for g in done..rows.end {
+                // The portable kernel's rows still need their epilogue.
+                for g in rest {
                     // SAFETY: as above: our share of `C` row `g`, and of its row of
                     // the output.
                     unsafe {
@@ -989,9 +966,9 @@ fn portable_row(a: &[u8], lda: usize, b: &PackedB, r: usize, cols: Range<usize>,
     }
 }
 
-/// A [`LayerStep`]'s epilogue as raw parts: what the AMX kernel applies to each block
-/// of `C` while it is in the L1 cache, instead of storing `C`, and the other kernels to
-/// each row of `C`.
+/// A [`LayerStep`]'s epilogue as raw parts, which each kernel applies to its finished
+/// sums (`x86::run`; AMX to each block of `C` while it is in the L1 cache, instead of
+/// storing `C`) and the pass to the rows of the portable kernel.
 #[derive(Clone, Copy)]
 struct Fused {
     /// The next layer's `u8` input, or (last layer) the head's f32 input.
@@ -1359,30 +1336,8 @@ mod x86 {
     }
     /// Never called: no AVX-512 here.
     pub(super) unsafe fn sgemm_tile(_: usize, _: &super::F32Tile) {}
-    /// Never called: no AMX here.
-    pub(super) unsafe fn run_amx_fused(
-        _: &[u8],
-        _: usize,
-        _: usize,
-        _: &PackedB,
-        _: Range<usize>,
-        _: &super::Fused,
-    ) {
-    }
-    /// Never called: no VNNI here.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn run_vnni_fused(
-        _: &[u8],
-        _: usize,
-        _: Range<usize>,
-        _: &PackedB,
-        _: Range<usize>,
-        _: CPtr,
-        _: usize,
-        _: &super::Fused,
-    ) {
-    }
     /// Never called: no SIMD kernel is available here.
+    #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn run(
         _: Kernel,
         _: &[u8],
@@ -1392,6 +1347,7 @@ mod x86 {
         _: Range<usize>,
         _: CPtr,
         _: usize,
+        _: Option<&super::Fused>,
     ) {
     }
 }
@@ -1489,13 +1445,19 @@ mod x86 {
     }
 
     /// The fast kernel on rows `rows` (all readable to the kernel's row span) and column
-    /// panels `panels`, writing `C` through `c` (row stride `ldc`).
+    /// panels `panels`, writing `C` through `c` (row stride `ldc`), or with `fused`
+    /// applying its epilogue to those rows and panels of `C` instead (`C` row `g` is
+    /// row `g` of the whole GEMM). AMX applies it to each block while it is in L1 and
+    /// never touches `C`; VNNI to the registers of the last `K` block, keeping only the
+    /// partial sums between blocks in `C`; AVX2 to each panel's rows of `C` after
+    /// storing them.
     ///
     /// # Safety
     /// `kernel` is available and not [`Kernel::Portable`]; for every row `r` in `rows`,
     /// `r * lda + kernel.row_span(b.kdim) <= a.len()`; `c` points to at least
     /// `rows.end * ldc` writable `i32`, `ldc == b.n`, and no other thread touches the
-    /// `(rows, panels)` part of it during the call.
+    /// `(rows, panels)` part of it during the call; with `fused`, as [`Fused::apply`]
+    /// for those rows and the columns of `panels`.
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn run(
         kernel: Kernel,
@@ -1506,6 +1468,7 @@ mod x86 {
         panels: Range<usize>,
         c: CPtr,
         ldc: usize,
+        fused: Option<&Fused>,
     ) {
         if rows.is_empty() {
             return;
@@ -1519,87 +1482,44 @@ mod x86 {
                 for p in panels {
                     let bp = b.panel(p).as_ptr() as *const i8;
                     let cols = (b.n - p * NR).min(NR);
-                    vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols, None);
+                    let at = fused.map(|fused| FusedAt {
+                        fused,
+                        row: rows.start,
+                        col: p * NR,
+                    });
+                    vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols, at);
                 }
             }
             Kernel::Avx2 => {
                 for p in panels {
                     let bp = b.panel(p).as_ptr() as *const i8;
                     let cols = (b.n - p * NR).min(NR);
-                    avx2_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols);
+                    let cpp = cp.add(p * NR);
+                    avx2_panel(ap, lda, m, bp, kq_used, cpp, ldc, cols);
+                    if let Some(f) = fused {
+                        for r in 0..m {
+                            let acc = std::slice::from_raw_parts(cpp.add(r * ldc), cols);
+                            f.apply(rows.start + r, p * NR, acc);
+                        }
+                    }
                 }
             }
-            Kernel::Amx => amx_panels(ap, lda, m, b, panels, cp, ldc, None),
+            Kernel::Amx => amx_panels(
+                ap,
+                lda,
+                m,
+                b,
+                panels,
+                cp,
+                ldc,
+                fused.map(|f| (f, rows.start)),
+            ),
             Kernel::Portable => {}
         }
     }
 
     pub(super) fn has_avx512f() -> bool {
         is_x86_feature_detected!("avx512f")
-    }
-
-    /// [`run`] on [`Kernel::Avx512Vnni`] with `fused`'s epilogue applied to the finished
-    /// sums in the registers instead of storing them (`C` then only holds the partial
-    /// sums between `K` blocks; `C` row `g` is row `g` of the whole GEMM).
-    ///
-    /// # Safety
-    /// As [`run`], with AVX-512 F/BW/VNNI present; and as [`Fused::apply`] for the
-    /// `(rows, panels)` part.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn run_vnni_fused(
-        a: &[u8],
-        lda: usize,
-        rows: Range<usize>,
-        b: &PackedB,
-        panels: Range<usize>,
-        c: CPtr,
-        ldc: usize,
-        fused: &Fused,
-    ) {
-        if rows.is_empty() {
-            return;
-        }
-        let ap = a.as_ptr().add(rows.start * lda);
-        let cp = c.0.add(rows.start * ldc);
-        let m = rows.end - rows.start;
-        let kq_used = b.kdim.div_ceil(4);
-        for p in panels {
-            let bp = b.panel(p).as_ptr() as *const i8;
-            let cols = (b.n - p * NR).min(NR);
-            let at = FusedAt {
-                fused,
-                row: rows.start,
-                col: p * NR,
-            };
-            vnni_panel(ap, lda, m, bp, kq_used, cp.add(p * NR), ldc, cols, Some(at));
-        }
-    }
-
-    /// [`run`] on [`Kernel::Amx`], rows `0..m`, with `fused`'s epilogue instead of
-    /// storing `C` (`C` row `g` is row `g` of the whole GEMM).
-    ///
-    /// # Safety
-    /// As [`run`]; and as [`Fused::apply`] for the columns of `panels`.
-    pub(super) unsafe fn run_amx_fused(
-        a: &[u8],
-        lda: usize,
-        m: usize,
-        b: &PackedB,
-        panels: Range<usize>,
-        fused: &Fused,
-    ) {
-        if m > 0 {
-            amx_panels(
-                a.as_ptr(),
-                lda,
-                m,
-                b,
-                panels,
-                std::ptr::null_mut(),
-                0,
-                Some((fused, 0)),
-            );
-        }
     }
 
     // ---------------------------------------------------------------- epilogues
