@@ -124,6 +124,17 @@ pub struct ScenarioOptions {
     pub stick_speed_m_s: f64,
     /// Length of the arm-noise and sweep recordings, s.
     pub duration_s: Option<f64>,
+    /// Recording session (default 0, the dataset a seed names). Another session of the
+    /// same seed records new trials of the same rig on the same days: its trials draw
+    /// their specs and noise from streams of their own (trial indices from
+    /// `session << 32` on) and their ids carry `-s<session>` after the scenario's name.
+    /// Use it to add recordings to a training day, e.g. more obstacle-free runs.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub session: u32,
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
 }
 
 impl Default for ScenarioOptions {
@@ -135,6 +146,7 @@ impl Default for ScenarioOptions {
             negatives_per_day: None,
             stick_speed_m_s: 0.2,
             duration_s: None,
+            session: 0,
         }
     }
 }
@@ -175,6 +187,9 @@ struct Builder {
     tone: Excitation,
     /// The arm of the bench recordings: still at [`HOME_POSE`].
     bench: ArmPlan,
+    /// The scenario's name, with `-s<session>` for a session other than 0: the ids'
+    /// prefix.
+    prefix: String,
     next_index: u64,
     out: Vec<TrialSpec>,
 }
@@ -247,7 +262,7 @@ impl Builder {
 
     /// The `k`-th negative field-study trial of `day` (no obstacle).
     fn push_negative(&mut self, day: u32, k: usize, arm: ArmPlan) {
-        let name = self.scenario.name();
+        let name = &self.prefix;
         self.push_field(format!("{name}-d{day}-negative-{k:03}"), day, arm, None);
     }
 }
@@ -362,9 +377,11 @@ pub fn stick_approach(
 /// arm paths); the same seed and options always give the same list.
 ///
 /// # Errors
-/// [`SimError::InvalidParameter`] for bad options (zero trials, a non-positive speed
-/// or duration), [`SimError::AboveNyquist`] for a carrier the config's sample rate
-/// cannot carry.
+/// [`SimError::InvalidParameter`] for bad options (zero trials outside the field
+/// studies, options that give no recording at all, a non-positive speed or duration),
+/// [`SimError::AboveNyquist`] for a carrier the config's sample rate cannot carry.
+/// In the field studies zero trials with negatives give the obstacle-free recordings
+/// alone.
 pub fn scenario_trials(
     cfg: &SimConfig,
     scenario: Scenario,
@@ -373,10 +390,16 @@ pub fn scenario_trials(
 ) -> Result<Vec<TrialSpec>> {
     cfg.validate()?;
     check_range("stick_speed_m_s", opt.stick_speed_m_s, 1e-3, 5.0)?;
-    if let Some(t) = opt.trials {
-        if t == 0 {
-            return Err(SimError::invalid("trials", 0.0, "at least one trial"));
-        }
+    let field = matches!(
+        scenario,
+        Scenario::FieldStaticArm | Scenario::FieldMovingArm | Scenario::FieldMovingArmStaticObject
+    );
+    if opt.trials == Some(0) && !field {
+        return Err(SimError::invalid(
+            "trials",
+            0.0,
+            "at least one trial (zero only in the field studies, for negatives alone)",
+        ));
     }
     if let Some(d) = opt.days {
         if d == 0 {
@@ -398,15 +421,25 @@ pub fn scenario_trials(
     check_range("carrier_hz", carrier, 1.0, 1e6)?;
     check_frequency(carrier, cfg.sample_rate)?;
     let tone = Excitation::Tone { freq_hz: carrier };
-    let mut rng = rng_for(seed ^ 0x5ce9_a210_0000_0000, scenario as u64);
+    let session = u64::from(opt.session);
+    let mut rng = rng_for(
+        seed ^ 0x5ce9_a210_0000_0000,
+        scenario as u64 + (session << 16),
+    );
+    let prefix = if session == 0 {
+        scenario.name().to_string()
+    } else {
+        format!("{}-s{session}", scenario.name())
+    };
     let mut b = Builder {
         scenario,
         tone,
         bench: ArmPlan::still(HOME_POSE),
-        next_index: 0,
+        prefix: prefix.clone(),
+        next_index: session << 32,
         out: Vec::new(),
     };
-    let name = scenario.name();
+    let name = prefix.as_str();
     match scenario {
         Scenario::RodRetreat | Scenario::DetachedControl => {
             let n = opt.trials.unwrap_or(1);
@@ -572,6 +605,13 @@ pub fn scenario_trials(
                 }
             }
         }
+    }
+    if b.out.is_empty() {
+        return Err(SimError::invalid(
+            "trials",
+            0.0,
+            "these options give no recording (zero trials and zero negatives)",
+        ));
     }
     Ok(b.out)
 }

@@ -115,6 +115,82 @@ fn impossible_parameters_are_errors() {
 }
 
 #[test]
+fn a_session_records_new_trials_of_the_same_rig_and_days() {
+    let cfg = SimConfig::default();
+    let base = ScenarioOptions {
+        trials: Some(1),
+        days: Some(2),
+        negatives_per_day: Some(3),
+        ..ScenarioOptions::default()
+    };
+    let s0 = scenario_trials(&cfg, Scenario::FieldMovingArm, 5, &base).unwrap();
+    // Session 0 is the default dataset of the seed.
+    let explicit0 = ScenarioOptions {
+        session: 0,
+        ..base.clone()
+    };
+    assert_eq!(
+        scenario_trials(&cfg, Scenario::FieldMovingArm, 5, &explicit0).unwrap(),
+        s0
+    );
+    let one = ScenarioOptions {
+        session: 1,
+        ..base.clone()
+    };
+    let s1 = scenario_trials(&cfg, Scenario::FieldMovingArm, 5, &one).unwrap();
+    assert_eq!(s1.len(), s0.len());
+    // Same days and scenario, new ids, trial indices and specs.
+    for (a, b) in s0.iter().zip(&s1) {
+        assert_eq!(a.day, b.day);
+        assert_eq!(a.scenario, b.scenario);
+        assert_eq!(
+            b.id,
+            a.id.replace("field-moving-arm-", "field-moving-arm-s1-")
+        );
+        assert_eq!(b.trial_index, a.trial_index + (1u64 << 32));
+        assert_ne!(a.arm, b.arm);
+    }
+    // Zero trials in a field study: the negatives alone, on every day.
+    let negatives_only = ScenarioOptions {
+        trials: Some(0),
+        session: 1,
+        ..base.clone()
+    };
+    let n = scenario_trials(&cfg, Scenario::FieldMovingArm, 5, &negatives_only).unwrap();
+    assert_eq!(n.len(), 2 * 3);
+    assert!(n.iter().all(|t| t.obstacle.is_none()));
+    assert_eq!(
+        n.iter().map(|t| t.day).collect::<Vec<_>>(),
+        [1, 1, 1, 2, 2, 2]
+    );
+    let first = 1u64 << 32;
+    assert_eq!(
+        n.iter().map(|t| t.trial_index).collect::<Vec<_>>(),
+        (first..first + 6).collect::<Vec<_>>()
+    );
+    // ... and nothing at all is an error.
+    let nothing = ScenarioOptions {
+        trials: Some(0),
+        negatives_per_day: Some(0),
+        ..base
+    };
+    assert!(scenario_trials(&cfg, Scenario::FieldMovingArm, 5, &nothing).is_err());
+    // The two sessions' recordings differ sample by sample (their own noise).
+    let sim = Simulator::new(cfg, 5).unwrap();
+    let mut a = s0[0].clone();
+    let mut b = s1[0].clone();
+    a.duration_s = 0.05;
+    b.duration_s = 0.05;
+    b.arm = a.arm.clone();
+    b.obstacle = a.obstacle.clone();
+    let (ra, rb) = (
+        sim.simulate_recording(&a).unwrap(),
+        sim.simulate_recording(&b).unwrap(),
+    );
+    assert_ne!(ra.samples, rb.samples);
+}
+
+#[test]
 fn a_seed_determines_everything_and_trials_are_independent() {
     let cfg = SimConfig::default();
     let opt = ScenarioOptions {
