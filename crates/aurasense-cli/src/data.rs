@@ -117,6 +117,23 @@ pub fn load(rec: &Rec) -> Result<Vec<f32>> {
         .with_context(|| format!("cannot read {}", rec.wav.display()))
 }
 
+/// Reads a recording's samples as [`load`] does, refusing an empty recording; `what`
+/// ends the message (what could not be done with it).
+///
+/// # Errors
+/// As [`load`], and an empty recording.
+pub fn load_nonempty(rec: &Rec, what: &str) -> Result<Vec<f32>> {
+    let x = load(rec)?;
+    if x.is_empty() {
+        bail!(
+            "recording {}: {}: the recording is empty (0 samples): {what}",
+            rec.meta.id,
+            rec.wav.display()
+        );
+    }
+    Ok(x)
+}
+
 /// Runs `f` on every item with `threads` workers, results in input order; `tick` is
 /// called after each item (progress). The first error wins.
 ///

@@ -45,7 +45,8 @@ pub enum Command {
     Analyze(cmd::analyze::Args),
     /// Choose the carrier from a sweep and a noise recording.
     Calibrate(cmd::calibrate::Args),
-    /// Train the CNN on datasets; writes a model folder.
+    /// Train the CNN (or, with `--classifier svm`, the static-arm SVM) on datasets;
+    /// writes a model folder.
     Train(cmd::train::Args),
     /// Evaluate a model on datasets with the paper's protocol (Table I / II).
     Eval(cmd::eval::Args),

@@ -26,17 +26,22 @@ pub fn one_line(e: &anyhow::Error) -> String {
     }
 }
 
-/// A temporary sibling of `path` (same folder, so the rename is atomic).
-pub fn temp_path(path: &Path) -> PathBuf {
+/// `.NAME.TAG-PID` beside `path` (same folder, so a rename between them is atomic).
+pub fn sibling(path: &Path, tag: &str) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = format!(".{name}.tmp-{}", std::process::id());
+    let s = format!(".{name}.{tag}-{}", std::process::id());
     match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.join(tmp),
-        _ => PathBuf::from(tmp),
+        Some(p) if !p.as_os_str().is_empty() => p.join(s),
+        _ => PathBuf::from(s),
     }
+}
+
+/// A temporary sibling of `path` (same folder, so the rename is atomic).
+pub fn temp_path(path: &Path) -> PathBuf {
+    sibling(path, "tmp")
 }
 
 /// A temporary sibling of `path` that keeps its extension last (`.NAME.tmp-PID.EXT`),

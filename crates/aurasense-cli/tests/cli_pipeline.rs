@@ -7,32 +7,13 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 use std::time::Duration;
 
 use lsw_runtime::{HeartbeatMonitor, HeartbeatState, MonitorConfig};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_aurasense"))
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = bin().args(args).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!err.contains("panicked"), "panic: {err}");
-    out
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "{args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+mod common;
+use common::{bin, csv, ok, run, s};
 
 /// A failing command: exit code and its one-line message.
 fn fails(args: &[&str]) -> (i32, String) {
@@ -59,20 +40,7 @@ fn fixture() -> &'static Fixture {
         let data = dir.join("data");
         let model = dir.join("model");
         let s = |p: &Path| p.to_str().unwrap().to_string();
-        ok(&[
-            "simulate",
-            "--scenario",
-            "field-moving-arm-static-object",
-            "--seed",
-            "3",
-            "--out",
-            &s(&data),
-            "--trials",
-            "3",
-            "--negatives",
-            "2",
-            "--no-progress",
-        ]);
+        common::simulate(&data, "field-moving-arm-static-object", 3, 3, 2);
         ok(&[
             "train",
             "--data",
@@ -97,22 +65,8 @@ fn fixture() -> &'static Fixture {
     })
 }
 
-fn s(p: &Path) -> String {
-    p.to_str().unwrap().to_string()
-}
-
 fn manifest(data: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap()).unwrap()
-}
-
-fn csv(path: &Path) -> (String, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header = lines.next().unwrap().to_string();
-    let rows = lines
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect();
-    (header, rows)
 }
 
 #[test]

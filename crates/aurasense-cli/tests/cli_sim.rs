@@ -215,6 +215,80 @@ fn simulate_writes_a_dataset_that_lsw_hw_opens() {
 }
 
 #[test]
+fn a_session_adds_obstacle_free_runs_and_bad_counts_are_refused() {
+    let dir = scratch("session");
+    let out = dir.join("negatives");
+    let args = [
+        "--scenario",
+        "field-moving-arm",
+        "--seed",
+        "3",
+        "--trials",
+        "0",
+        "--negatives",
+        "2",
+        "--days",
+        "1",
+        "--session",
+        "2",
+    ];
+    let o = simulate(&out, &args);
+    ok(&o);
+    assert!(
+        stderr(&o).contains("wrote 2 recordings (0 with an impact, 2 negatives or noise)"),
+        "{}",
+        stderr(&o)
+    );
+    let ds = lsw_hw::Dataset::open(&out).expect("a valid dataset");
+    let ids: Vec<&str> = ds.recordings().iter().map(|m| m.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "field-moving-arm-s2-d1-negative-000",
+            "field-moving-arm-s2-d1-negative-001"
+        ]
+    );
+    assert!(ds
+        .recordings()
+        .iter()
+        .all(|m| !m.is_positive() && m.day == 1));
+    let sim: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("simulation.json")).unwrap())
+            .unwrap();
+    assert_eq!(sim["options"]["session"], 2);
+    // Zero trials outside a field study, a session past the bound, nothing at all.
+    for (extra, needle) in [
+        (
+            &["--scenario", "angle-sweep", "--trials", "0"][..],
+            "--trials 0: must be between 1 and",
+        ),
+        (
+            &["--scenario", "field-moving-arm", "--session", "1001"][..],
+            "--session 1001",
+        ),
+        (
+            &[
+                "--scenario",
+                "field-moving-arm",
+                "--trials",
+                "0",
+                "--negatives",
+                "0",
+            ][..],
+            "no recording",
+        ),
+    ] {
+        let bad = dir.join("bad");
+        let mut with_seed = vec!["--seed", "1"];
+        with_seed.extend_from_slice(extra);
+        let o = simulate(&bad, &with_seed);
+        assert!(!o.status.success(), "{extra:?} was accepted");
+        assert!(stderr(&o).contains(needle), "{extra:?}: {}", stderr(&o));
+        assert!(!bad.exists(), "{extra:?} left {}", bad.display());
+    }
+}
+
+#[test]
 fn same_seed_gives_byte_identical_wavs_on_any_thread_count() {
     let dir = scratch("determinism");
     let args = |seed: &'static str, threads: &'static str| {

@@ -116,6 +116,9 @@ fn check_batch_channels(batch: usize, channels: usize) -> Result<()> {
 
 /// Runs `aurasense bench`.
 pub fn run(a: Args) -> Result<()> {
+    if let Some(dir) = &a.model {
+        super::svm::refuse(dir, "bench")?;
+    }
     util::check_count("--batch", a.batch, 1, MAX_BATCH, " windows")?;
     if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= MAX_SECONDS) {
         bail!(

@@ -65,6 +65,7 @@ pub struct Args {
 
 /// Runs `aurasense detect`.
 pub fn run(a: Args) -> Result<()> {
+    super::svm::refuse(&a.input.model, "detect")?;
     let threads = util::threads(a.running.threads)?;
     if let Some(t) = a.threshold {
         util::check_number("--threshold", t, 0.0, 1.0, "")?;

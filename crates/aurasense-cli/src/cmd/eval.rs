@@ -17,6 +17,11 @@
 //! `knee`: the knee of this evaluation's ROC, the paper's way; `given`: `--threshold`),
 //! `per_object` (object → `{"tpr", "n"}`), `confusion` (`tp`, `fn`, `tn`, `fp` over
 //! datapoints), `n_positive`, `n_negative`. A rate without data is `null`.
+//!
+//! An SVM model folder (`train --classifier svm`) is evaluated on the same datapoints,
+//! each scored by the SVM on its 0.3 s span (see [`super::svm`]); it has no window
+//! scores, so `window_accuracy` and `window_auc` are `null` and `--windows-out` is
+//! refused.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -54,14 +59,16 @@ pub struct Args {
     /// Print the results as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Write one row per evaluation window: recording,object,label,time_s,score.
+    /// Write one row per evaluation window: recording,object,label,time_s,score (a CNN
+    /// model only: an SVM has no window scores).
     #[arg(long, value_name = "W.csv")]
     pub windows_out: Option<PathBuf>,
     /// Write one row per datapoint:
     /// recording,object,motion,label,start_s,end_s,mean_score,decision.
     #[arg(long, value_name = "D.csv")]
     pub decisions_out: Option<PathBuf>,
-    /// Write ROC plots (roc.png: datapoints, window_roc.png: windows) into this folder.
+    /// Write ROC plots (roc.png: datapoints, window_roc.png: windows, not for an SVM)
+    /// into this folder.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
     /// Worker threads, 0..=256 (default, or 0: all cores).
@@ -77,7 +84,9 @@ pub struct Args {
 pub struct Scored {
     /// The recording.
     pub rec: Rec,
-    /// Its metadata and window scores, as lsw-detect evaluates them.
+    /// Its metadata and window scores, as lsw-detect evaluates them (no scores for an
+    /// SVM model, which scores 0.3 s datapoints only; `start_s` is still where the
+    /// CNN's window 0 would start).
     pub trial: TrialScores,
 }
 
@@ -120,14 +129,7 @@ fn score_all(
             model
                 .check_signal(f64::from(r.meta.sample_rate), Some(r.meta.carrier_hz))
                 .with_context(|| format!("recording {}", r.meta.id))?;
-            let x = data::load(r)?;
-            if x.is_empty() {
-                bail!(
-                    "recording {}: {}: the recording is empty (0 samples): nothing was processed",
-                    r.meta.id,
-                    r.wav.display()
-                );
-            }
+            let x = data::load_nonempty(r, "nothing was processed")?;
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
             let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
                 .with_context(|| format!("recording {}", r.meta.id))?;
@@ -235,10 +237,10 @@ pub struct Evaluation {
     pub roc: Roc,
     /// The model's own threshold (chosen at training).
     pub model_threshold: f64,
-    /// The evaluation windows (see the module docs), computed once.
+    /// The evaluation windows (see the module docs), computed once (none for an SVM).
     rows: Vec<WindowRow>,
-    /// ROC of their scores.
-    window_roc: Roc,
+    /// ROC of their scores (`None` for an SVM: it has no window scores).
+    window_roc: Option<Roc>,
     sample_rate: f64,
     several: bool,
 }
@@ -251,6 +253,9 @@ pub struct Evaluation {
 /// only one class.
 pub fn evaluate(a: &Args) -> Result<Evaluation> {
     let threads = util::threads(a.threads)?;
+    if super::svm::is_svm_model(&a.model) {
+        return super::svm::evaluate(a, threads);
+    }
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let recs = data::recordings(&a.data, &a.days.0)?;
@@ -262,16 +267,7 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
         ..EvalConfig::default()
     };
     let points = lsw_detect::datapoints(scored.iter().map(|s| &s.trial), &ecfg)?;
-    let n_pos = points.iter().filter(|p| p.positive).count();
-    if n_pos == 0 || n_pos == points.len() {
-        bail!(
-            "the evaluated recordings give {n_pos} positive and {} negative datapoints: both are needed",
-            points.len() - n_pos
-        );
-    }
-    let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
-    let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
-    let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
+    let roc = datapoint_roc(&points)?;
     let rows = window_rows(&scored, &points, ecfg.detector.window_s);
     let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
     let w_labels: Vec<bool> = rows.iter().map(|r| r.label).collect();
@@ -281,14 +277,61 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
         points,
         roc,
         rows,
-        window_roc,
+        window_roc: Some(window_roc),
         model_threshold: ecfg.detector.threshold,
         sample_rate: fs,
         several: a.data.len() > 1,
     })
 }
 
+/// The ROC of the datapoints' scores.
+///
+/// # Errors
+/// Datapoints of only one class.
+fn datapoint_roc(points: &[Datapoint]) -> Result<Roc> {
+    let n_pos = points.iter().filter(|p| p.positive).count();
+    if n_pos == 0 || n_pos == points.len() {
+        bail!(
+            "the evaluated recordings give {n_pos} positive and {} negative datapoints: both are needed",
+            points.len() - n_pos
+        );
+    }
+    let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
+    let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
+    Ok(Roc::new(&scores, &labels, Intermediate::Keep)?)
+}
+
 impl Evaluation {
+    /// An evaluation of scored datapoints without window scores (an SVM's), at the
+    /// model's `model_threshold`.
+    ///
+    /// # Errors
+    /// Datapoints of only one class.
+    pub(crate) fn without_windows(
+        scored: Vec<Scored>,
+        points: Vec<Datapoint>,
+        model_threshold: f64,
+        sample_rate: f64,
+        several: bool,
+    ) -> Result<Self> {
+        let roc = datapoint_roc(&points)?;
+        Ok(Self {
+            scored,
+            points,
+            roc,
+            model_threshold,
+            rows: Vec::new(),
+            window_roc: None,
+            sample_rate,
+            several,
+        })
+    }
+
+    /// Whether the model scored 0.01 s windows (a CNN; an SVM scores datapoints only).
+    pub fn has_window_scores(&self) -> bool {
+        self.window_roc.is_some()
+    }
+
     /// The knee of the datapoint ROC (the paper's threshold choice), in `[0, 1]`.
     ///
     /// # Errors
@@ -335,7 +378,10 @@ impl Evaluation {
             }
         }
         let w_correct = rows.iter().filter(|r| (r.score >= 0.5) == r.label).count() as u64;
-        let window_roc = &self.window_roc;
+        let (window_accuracy, window_auc) = match &self.window_roc {
+            Some(roc) => (rate(w_correct, rows.len() as u64), json!(roc.auc())),
+            None => (serde_json::Value::Null, serde_json::Value::Null),
+        };
         let objects: serde_json::Map<String, serde_json::Value> = per_object
             .iter()
             .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
@@ -345,9 +391,9 @@ impl Evaluation {
             "tpr_moving": rate(mp, mn),
             "tnr": rate(tn, tn + fp),
             "accuracy": rate(tp + tn, self.points.len() as u64),
-            "window_accuracy": rate(w_correct, rows.len() as u64),
+            "window_accuracy": window_accuracy,
             "auc": self.roc.auc(),
-            "window_auc": window_roc.auc(),
+            "window_auc": window_auc,
             "threshold": threshold,
             "threshold_source": source,
             "per_object": objects,
@@ -362,6 +408,12 @@ impl Evaluation {
     /// # Errors
     /// I/O errors (nothing is left at `path` then).
     pub fn write_windows(&self, path: &Path) -> Result<()> {
+        if self.window_roc.is_none() {
+            bail!(
+                "--windows-out {}: the model has no 0.01 s window scores (an SVM)",
+                path.display()
+            );
+        }
         let rows = &self.rows;
         util::ensure_parent(path)?;
         util::write_atomic(path, |w| {
@@ -413,14 +465,16 @@ impl Evaluation {
         })
     }
 
-    /// Writes `roc.png` (datapoints) and `window_roc.png` (windows) into `dir`, the
-    /// knee marked.
+    /// Writes `roc.png` (datapoints) and `window_roc.png` (windows; not for an SVM) into
+    /// `dir`, the knee marked.
     ///
     /// # Errors
     /// I/O or drawing errors.
     pub fn write_plots(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        for (name, roc) in PLOT_FILES.iter().zip([&self.roc, &self.window_roc]) {
+        let rocs = [Some(&self.roc), self.window_roc.as_ref()];
+        for (name, roc) in PLOT_FILES.iter().zip(rocs) {
+            let Some(roc) = roc else { continue };
             let marks = [roc.knee()?];
             util::write_file_atomic(&dir.join(name), |p| {
                 lsw_detect::plot::plot_roc(roc, &marks, p, lsw_detect::plot::PlotSize::default())
@@ -452,11 +506,12 @@ fn print_summary(report: &serde_json::Value) {
         pct(&report["accuracy"]),
         report["auc"].as_f64().unwrap_or(f64::NAN)
     );
-    println!(
-        "windows: accuracy {}  AUC {:.4}",
-        pct(&report["window_accuracy"]),
-        report["window_auc"].as_f64().unwrap_or(f64::NAN)
-    );
+    if let Some(auc) = report["window_auc"].as_f64() {
+        println!(
+            "windows: accuracy {}  AUC {auc:.4}",
+            pct(&report["window_accuracy"])
+        );
+    }
     if let Some(objects) = report["per_object"].as_object() {
         for (k, v) in objects {
             println!("  {k:<20} TPR {}  (n {})", pct(&v["tpr"]), v["n"]);

@@ -10,5 +10,6 @@ pub mod record;
 pub mod run;
 pub mod score;
 pub mod simulate;
+pub mod svm;
 pub mod train;
 mod wav_common;

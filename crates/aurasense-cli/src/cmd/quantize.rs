@@ -84,6 +84,7 @@ pub fn calibrate(
 
 /// Runs `aurasense quantize`.
 pub fn run(a: Args) -> Result<()> {
+    super::svm::refuse(&a.model, "quantize")?;
     util::check_count("--recordings", a.recordings, 1, MAX_RECORDINGS, "")?;
     util::check_count("--windows", a.windows, 1, MAX_CALIBRATION_WINDOWS, "")?;
     let model = Model::load(&a.model)?;

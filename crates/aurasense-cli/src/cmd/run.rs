@@ -246,6 +246,7 @@ pub(crate) fn sim_playlist(
 
 /// Runs `aurasense run`.
 pub fn run(a: Args) -> Result<()> {
+    super::svm::refuse(&a.model, "run")?;
     let threads = util::threads(a.threads)?;
     let (plo, phi) = PERIOD_MS_RANGE;
     util::check_count("--period-ms", a.period_ms, plo, phi, " ms")?;

@@ -27,6 +27,7 @@ pub struct Args {
 
 /// Runs `aurasense score`.
 pub fn run(a: Args) -> Result<()> {
+    super::svm::refuse(&a.input.model, "score")?;
     let threads = util::threads(a.running.threads)?;
     let recording = &a.input.recording;
     let mut inputs = vec![("the recording", recording.as_path())];

@@ -3,9 +3,15 @@
 //!
 //! ```text
 //! aurasense simulate --scenario NAME --seed N --out DIR [--trials K] [--days D]
-//!     [--negatives N] [--carrier HZ] [--duration S] [--config FILE.toml]
+//!     [--negatives N] [--session S] [--carrier HZ] [--duration S] [--config FILE.toml]
 //!     [--no-progress] [--threads N]
 //! ```
+//!
+//! `--session S` (default 0) records another session of the same seed: the same rig on
+//! the same days, new trials (their own spec and noise streams, ids tagged `-sS`).
+//! With `--trials 0` a field study gives its obstacle-free recordings alone, so
+//! `--trials 0 --negatives 288 --days 1 --session 1` adds obstacle-free runs to day 1
+//! of the seed's dataset.
 //!
 //! The behaviour of the former `examples/simulate.rs`, on lsw-sim: the scenario's trial
 //! specs ([`lsw_sim::scenario_trials`]) are simulated ([`lsw_sim::Simulator`]) and
@@ -46,6 +52,8 @@ pub const MAX_TRIALS: usize = 10_000;
 pub const MAX_DAYS: u32 = 30;
 /// Most negative recordings per day `--negatives` accepts.
 pub const MAX_NEGATIVES: usize = 10_000;
+/// Largest `--session`.
+pub const MAX_SESSION: u32 = 1_000;
 /// Shortest and longest `--duration`, s.
 pub const DURATION_RANGE_S: (f64, f64) = (0.01, 3600.0);
 /// Most recordings one run may write (an upper estimate from the flags, checked before
@@ -101,7 +109,7 @@ pub struct Args {
     /// Trials per condition (angle, position, material) or per object and day (field
     /// studies); per day in field-moving-arm-static-object. Scenario defaults (the
     /// paper's): 1 for single recordings, 13 for the sweeps, 24 per object, 60 per day.
-    /// 1..=10000.
+    /// 1..=10000; 0 in the field studies gives their negatives alone.
     #[arg(long, value_name = "K", value_parser = parse_count, allow_negative_numbers = true)]
     pub trials: Option<u64>,
 
@@ -114,6 +122,12 @@ pub struct Args {
     /// 0..=10000.
     #[arg(long, value_name = "N", value_parser = parse_count, allow_negative_numbers = true)]
     pub negatives: Option<u64>,
+
+    /// Recording session, 0..=1000 (default 0: the dataset the seed names). Another
+    /// session records new trials of the same rig on the same days (own spec and noise
+    /// streams, ids tagged `-sS`), e.g. more obstacle-free runs for a training day.
+    #[arg(long, value_name = "S", value_parser = parse_count, allow_negative_numbers = true)]
+    pub session: Option<u64>,
 
     /// Carrier frequency, Hz (default 20000 on the aluminium pipe: rod-retreat,
     /// hand-touch, detached-control; the config's carrier_hz, 19000, elsewhere). Must
@@ -247,11 +261,21 @@ fn parse_count(s: &str) -> std::result::Result<u64, String> {
     util::parse_count(s)
 }
 
+/// Whether `name` is one of the field studies (where `--trials 0` is allowed).
+fn field_study(name: &str) -> bool {
+    matches!(
+        name.parse::<Scenario>(),
+        Ok(Scenario::FieldStaticArm
+            | Scenario::FieldMovingArm
+            | Scenario::FieldMovingArmStaticObject)
+    )
+}
+
 /// The scenario options from the flags, each bounded.
 fn options(args: &Args) -> Result<ScenarioOptions> {
     let trials = match args.trials {
-        Some(t) if !(1..=MAX_TRIALS as u64).contains(&t) => {
-            bail!("--trials {t}: must be between 1 and {MAX_TRIALS}")
+        Some(t) if t > MAX_TRIALS as u64 || (t == 0 && !field_study(&args.scenario)) => {
+            bail!("--trials {t}: must be between 1 and {MAX_TRIALS} (0 only in the field studies, for their negatives alone)")
         }
         t => t.map(|t| t as usize),
     };
@@ -267,6 +291,12 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         }
         n => n.map(|n| n as usize),
     };
+    let session = match args.session {
+        Some(n) if n > u64::from(MAX_SESSION) => {
+            bail!("--session {n}: must be between 0 and {MAX_SESSION}")
+        }
+        n => n.map_or(0, |n| n as u32),
+    };
     if let Some(d) = args.duration {
         let (lo, hi) = DURATION_RANGE_S;
         if !(d.is_finite() && (lo..=hi).contains(&d)) {
@@ -279,6 +309,7 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         days,
         negatives_per_day: negatives,
         duration_s: args.duration,
+        session,
         ..ScenarioOptions::default()
     })
 }

@@ -13,6 +13,9 @@
 //! `watchdog.json` (the signal-health watchdog calibrated from up to 32 training
 //! recordings spread over them; lsw-runtime's `WatchdogCalibrator`) and `report.json`
 //! (this command's summary).
+//!
+//! `--classifier svm` trains the static-arm RBF-SVM instead, with this front end: see
+//! [`super::svm`].
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -23,6 +26,7 @@ use lsw_core::Class;
 use lsw_detect::{EvalConfig, Intermediate, Roc, TrialScores};
 use lsw_dsp::envelope::AnalyticMode;
 use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
+use lsw_dsp::Complex32;
 use lsw_nn::{
     split_validation, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence, LrSchedule,
     Normalisation, Preset, TrainConfig, Trainer,
@@ -135,6 +139,10 @@ pub struct Args {
     /// Hide progress bars.
     #[arg(long)]
     pub no_progress: bool,
+    /// The classifier: `cnn` (default) or `svm` (the static-arm RBF-SVM; its model
+    /// folder serves `eval` only, and the CNN's flags are refused with it).
+    #[arg(long, value_enum, default_value_t = super::svm::Classifier::Cnn)]
+    pub classifier: super::svm::Classifier,
 }
 
 fn parse_preset(s: &str) -> Result<Preset, String> {
@@ -236,7 +244,7 @@ fn check_flags(a: &Args) -> Result<()> {
 /// Refuses, before anything is read, an `--out` that is (or holds) a `--data` folder,
 /// or that exists and is not a model folder (an empty folder is fine): the conditions
 /// under which the model folder's atomic replacement would destroy something.
-fn check_out(a: &Args) -> Result<()> {
+pub(crate) fn check_out(a: &Args) -> Result<()> {
     let out = &a.out;
     util::check_out_parent("--out", out)?;
     for d in &a.data {
@@ -256,7 +264,14 @@ fn check_out(a: &Args) -> Result<()> {
         }
     }
     if std::fs::symlink_metadata(out).is_ok() {
-        let is_model = out.join(lsw_nn::checkpoint::CONFIG_FILE).is_file();
+        let is_svm = super::svm::is_svm_model(out);
+        if is_svm && a.classifier == super::svm::Classifier::Cnn {
+            bail!(
+                "model {}: an SVM model folder: a CNN does not replace it (remove it, or use another --out)",
+                out.display()
+            );
+        }
+        let is_model = out.join(lsw_nn::checkpoint::CONFIG_FILE).is_file() || is_svm;
         let empty = out.is_dir()
             && std::fs::read_dir(out)
                 .with_context(|| format!("--out {}: cannot list", out.display()))?
@@ -272,10 +287,17 @@ fn check_out(a: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The CNN and training configs the flags describe, for signals of `fs` / `carrier`.
-fn configs(a: &Args, fs: f64, carrier: f64) -> Result<(CnnConfig, TrainConfig)> {
+/// The front end the flags describe, for signals of `fs` / `carrier` (the CNN's and
+/// the SVM's).
+pub(crate) fn front_end_config(a: &Args, fs: f64, carrier: f64) -> Result<FrontEndConfig> {
     let mut fe = FrontEndConfig::for_signal(fs, carrier);
     fe.mode = parse_analytic(&a.analytic)?;
+    Ok(fe)
+}
+
+/// The CNN and training configs the flags describe, for signals of `fs` / `carrier`.
+fn configs(a: &Args, fs: f64, carrier: f64) -> Result<(CnnConfig, TrainConfig)> {
+    let fe = front_end_config(a, fs, carrier)?;
     let mut cfg = CnnConfig {
         sample_rate_hz: fs,
         carrier_hz: carrier,
@@ -357,6 +379,17 @@ pub fn signal_of(recs: &[Rec]) -> Result<(f64, f64)> {
     Ok((f64::from(fs), fc))
 }
 
+/// A training recording through the front end: its analytic signal and how many input
+/// samples it had.
+///
+/// # Errors
+/// An unreadable or empty recording, or the front end's error.
+pub(crate) fn analytic(rec: &Rec, fe: &FrontEndConfig) -> Result<(Vec<Complex32>, usize)> {
+    let x = data::load_nonempty(rec, "nothing to train on")?;
+    let z = FrontEnd::analytic(fe, &x).with_context(|| format!("{}: front end", rec.meta.id))?;
+    Ok((z, x.len()))
+}
+
 /// One recording as a labelled sequence of the front end's output (approaches cropped
 /// to the positive window and the context it needs).
 /// `origin` is the front end's [`FrontEnd::origin_samples`].
@@ -366,14 +399,7 @@ fn sequence(
     fe: &FrontEndConfig,
     origin: i64,
 ) -> Result<LabeledSequence> {
-    let x = data::load(rec)?;
-    if x.is_empty() {
-        bail!(
-            "{}: the recording is empty (0 samples): nothing to train on",
-            rec.meta.id
-        );
-    }
-    let z = FrontEnd::analytic(fe, &x).with_context(|| format!("{}: front end", rec.meta.id))?;
+    let (z, n_samples) = analytic(rec, fe)?;
     let fs = fe.sample_rate;
     match rec.meta.impact_time_s {
         Some(t) => {
@@ -404,7 +430,7 @@ fn sequence(
                 bail!(
                     "{}: too short: {} samples give no {} s window with its {} s context",
                     rec.meta.id,
-                    x.len(),
+                    n_samples,
                     cfg.window as f64 / fs,
                     cfg.context as f64 / fs
                 );
@@ -495,6 +521,9 @@ fn validation_threshold(
 /// Runs `aurasense train`.
 pub fn run(a: Args) -> Result<()> {
     let threads = util::threads(a.threads)?;
+    if a.classifier == super::svm::Classifier::Svm {
+        return super::svm::train(&a, threads);
+    }
     check_flags(&a)?;
     check_out(&a)?;
     lsw_nn::set_cpu_threads(threads);
