@@ -1,5 +1,5 @@
-//! The paper's moving-arm field study at the paper's scale, end to end through the
-//! `aurasense` command line. This is the one command behind the field-study tables of
+//! The paper's field study at the paper's scale, end to end through the `aurasense`
+//! command line. This is the one command behind the field-study tables of
 //! `docs/results.md`.
 //!
 //! ```text
@@ -7,26 +7,38 @@
 //!     [--static-trials K] [--reuse] [--only NAME[,NAME...]]
 //! ```
 //!
-//! It simulates `field-moving-arm` (24 objects x K trials x 2 days, default K = 24:
-//! 1 152 approaches) and `field-moving-arm-static-object` (default 60 per day), with the
-//! simulator's negatives. It then trains the `fast` CNN and evaluates it on the held-out
-//! day through the streaming pipeline, for each of these runs:
+//! It simulates, with one seed (the same arm throughout), the datasets the runs need:
+//! `field-moving-arm` (24 objects x K trials x 2 days, default K = 24: 1 152
+//! approaches), `field-moving-arm-static-object` (default 60 per day),
+//! `field-static-arm` (24 x K x 2), each with the simulator's negatives, and a second
+//! recording session of obstacle-free runs on day 1 (`simulate --session 1 --trials 0`:
+//! 288 of the moving-arm kind, 60 of the static-object kind). It then trains on the
+//! training day and evaluates on the held-out day through the streaming pipeline, for
+//! each of these runs:
 //!
-//! | run | inputs | split |
-//! | --- | --- | --- |
-//! | `four-channel` | envelope, phase, context, context_phase, carrier-relative (the default) | train day 1, test day 2 |
-//! | `four-channel-reversed` | the same | train day 2, test day 1 (the paper's second split for Table II) |
-//! | `paper-inputs` | envelope and phase, z-scored over 0.3 s (the paper's first reading) | day 1 → day 2 |
-//! | `analytic-parts` | Re z and Im z, z-scored over 0.3 s (the paper's second reading) | day 1 → day 2 |
-//! | `four-channel-long` | as `four-channel`, up to 80 epochs, patience 10, cosine decay to 5 % | day 1 → day 2 |
+//! | run | classifier and inputs | data | split |
+//! | --- | --- | --- | --- |
+//! | `four-channel` | `fast` CNN: envelope, phase, context, context_phase, carrier-relative (the default) | moving arm (both kinds of object) | train day 1, test day 2 |
+//! | `four-channel-reversed` | the same | the same | train day 2, test day 1 (the paper's second split for Table II) |
+//! | `paper-inputs` | envelope and phase, z-scored over 0.3 s (the paper's first reading) | the same | day 1 → day 2 |
+//! | `analytic-parts` | Re z and Im z, z-scored over 0.3 s (the paper's second reading) | the same | day 1 → day 2 |
+//! | `four-channel-long` | as `four-channel`, up to 80 epochs, patience 10, cosine decay to 5 % | the same | day 1 → day 2 |
+//! | `four-channel-static-object` | the model of `four-channel` | tested on `field-moving-arm-static-object` alone | day 1 → day 2 |
+//! | `four-channel-more-negatives` | as `four-channel-long` | the same, with the 348 extra obstacle-free runs on day 1 | day 1 → day 2 |
+//! | `wide-more-negatives` | as `four-channel-more-negatives` with 64 channels in place of 32 | the same | day 1 → day 2 |
+//! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
+//! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
+//! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
+//! | `svm-moving-arm` | the same | moving arm (both kinds of object) | day 1 → day 2 |
 //!
 //! Each run's Table I and Table II are printed at the threshold the model chose on its
 //! training day, at the knee of the test day's ROC, and at the paper's 0.717. They are
 //! also written to `DIR/<run>.json`. `--reuse` keeps datasets and models that already
-//! exist; `--only` picks runs.
+//! exist; `--only` picks runs (and simulates only what they need).
 
 mod study;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -72,98 +84,274 @@ fn parse() -> Result<Option<Opts>> {
     Ok(Some(o))
 }
 
-/// The runs: name, extra `train` flags, training day, test day.
-const RUNS: [(&str, &[&str], &str, &str); 5] = [
-    ("four-channel", &[], "1", "2"),
-    ("four-channel-reversed", &[], "2", "1"),
-    ("paper-inputs", &["--paper-inputs"], "1", "2"),
-    (
-        "analytic-parts",
-        &["--features", "real,imag", "--norm", "zscore"],
-        "1",
-        "2",
-    ),
-    (
-        "four-channel-long",
-        &["--epochs", "80", "--patience", "10", "--cosine", "0.05"],
-        "1",
-        "2",
-    ),
+/// A simulated dataset of the study: its folder, scenario and `simulate` flags beyond
+/// `--scenario`, `--seed` and `--out`.
+struct Data {
+    key: &'static str,
+    dir: &'static str,
+    scenario: &'static str,
+    /// `--trials` from the options: `Some(true)` the moving-object count, `Some(false)`
+    /// the static-object count, `None` the extra flags alone.
+    trials: Option<bool>,
+    flags: &'static [&'static str],
+    /// `--negatives`, when not the scenario's default.
+    negatives: Option<&'static str>,
+}
+
+/// Obstacle-free recordings alone, of a second session on day 1.
+const SESSION_1_DAY_1: &[&str] = &["--session", "1", "--trials", "0", "--days", "1"];
+
+const DATA: [Data; 5] = [
+    Data {
+        key: "moving",
+        dir: "data-moving",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: &[],
+        negatives: None,
+    },
+    Data {
+        key: "static",
+        dir: "data-static",
+        scenario: "field-moving-arm-static-object",
+        trials: Some(false),
+        flags: &[],
+        negatives: None,
+    },
+    // Session 1 of the same seed: more obstacle-free runs of the same arm on day 1
+    // (288 with random motion or still, 60 of the repeatable trajectory or random).
+    Data {
+        key: "moving-negatives",
+        dir: "data-moving-negatives",
+        scenario: "field-moving-arm",
+        trials: None,
+        flags: SESSION_1_DAY_1,
+        negatives: Some("288"),
+    },
+    Data {
+        key: "static-negatives",
+        dir: "data-static-negatives",
+        scenario: "field-moving-arm-static-object",
+        trials: None,
+        flags: SESSION_1_DAY_1,
+        negatives: Some("60"),
+    },
+    Data {
+        key: "static-arm",
+        dir: "data-static-arm",
+        scenario: "field-static-arm",
+        trials: Some(true),
+        flags: &[],
+        negatives: None,
+    },
 ];
 
-fn simulate(o: &Opts, scenario: &str, dir: &Path, k: u32) -> Result<()> {
+/// One run: extra `train` flags, the datasets it trains and tests on, the days.
+struct Run {
+    name: &'static str,
+    flags: &'static [&'static str],
+    train: &'static [&'static str],
+    test: &'static [&'static str],
+    train_day: &'static str,
+    test_day: &'static str,
+    /// Evaluate the model of this earlier run (the same flags and training data) on
+    /// `test` instead of training one of its own.
+    model_of: Option<&'static str>,
+}
+
+const MOVING: &[&str] = &["moving", "static"];
+const STATIC_ARM: &[&str] = &["static-arm"];
+const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
+const SVM: &[&str] = &["--classifier", "svm"];
+
+/// A run trained on day 1 and tested on day 2.
+const fn day1(
+    name: &'static str,
+    flags: &'static [&'static str],
+    train: &'static [&'static str],
+    test: &'static [&'static str],
+) -> Run {
+    Run {
+        name,
+        flags,
+        train,
+        test,
+        train_day: "1",
+        test_day: "2",
+        model_of: None,
+    }
+}
+
+/// The runs, in this order (see the module docs).
+const RUNS: [Run; 12] = [
+    day1("four-channel", &[], MOVING, MOVING),
+    Run {
+        train_day: "2",
+        test_day: "1",
+        ..day1("four-channel-reversed", &[], MOVING, MOVING)
+    },
+    day1("paper-inputs", &["--paper-inputs"], MOVING, MOVING),
+    day1(
+        "analytic-parts",
+        &["--features", "real,imag", "--norm", "zscore"],
+        MOVING,
+        MOVING,
+    ),
+    day1("four-channel-long", LONG, MOVING, MOVING),
+    // the CNN of `four-channel` on the static-object experiment alone (beside its SVM)
+    Run {
+        model_of: Some("four-channel"),
+        ..day1("four-channel-static-object", &[], MOVING, &["static"])
+    },
+    day1(
+        "four-channel-more-negatives",
+        LONG,
+        &["moving", "static", "moving-negatives", "static-negatives"],
+        MOVING,
+    ),
+    day1(
+        "wide-more-negatives",
+        &[
+            "--channels",
+            "64",
+            "--epochs",
+            "80",
+            "--patience",
+            "10",
+            "--cosine",
+            "0.05",
+        ],
+        &["moving", "static", "moving-negatives", "static-negatives"],
+        MOVING,
+    ),
+    day1("static-arm", &[], STATIC_ARM, STATIC_ARM),
+    day1("svm-static-arm", SVM, STATIC_ARM, STATIC_ARM),
+    day1("svm-static-object", SVM, &["static"], &["static"]),
+    day1("svm-moving-arm", SVM, MOVING, MOVING),
+];
+
+fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
+    let dir = o.out.join(d.dir);
     if o.reuse && dir.join("manifest.json").is_file() {
         eprintln!("reusing {}", dir.display());
-        return Ok(());
+        return Ok(dir);
     }
-    aurasense(&[
+    let mut args: Vec<String> = vec![
         "simulate".into(),
         "--scenario".into(),
-        scenario.into(),
+        d.scenario.into(),
         "--seed".into(),
         o.seed.to_string(),
         "--out".into(),
-        s(dir),
-        "--trials".into(),
-        k.to_string(),
+        s(&dir),
         "--no-progress".into(),
-    ])
+    ];
+    if let Some(moving) = d.trials {
+        let k = if moving { o.trials } else { o.static_trials };
+        args.extend(["--trials".into(), k.to_string()]);
+    }
+    args.extend(d.flags.iter().map(|x| x.to_string()));
+    if let Some(n) = d.negatives {
+        args.extend(["--negatives".into(), n.into()]);
+    }
+    aurasense(&args)?;
+    Ok(dir)
+}
+
+/// The folders of `keys`, simulating each once.
+fn datasets(
+    o: &Opts,
+    made: &mut BTreeMap<&'static str, PathBuf>,
+    keys: &[&str],
+) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for k in keys {
+        let d = DATA
+            .iter()
+            .find(|d| d.key == *k)
+            .with_context(|| format!("no dataset {k}"))?;
+        if !made.contains_key(d.key) {
+            let dir = simulate(o, d)?;
+            made.insert(d.key, dir);
+        }
+        out.push(made[d.key].clone());
+    }
+    Ok(out)
 }
 
 fn run(o: Opts) -> Result<()> {
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
-    let moving = o.out.join("data-moving");
-    let stat = o.out.join("data-static");
-    simulate(&o, "field-moving-arm", &moving, o.trials)?;
-    simulate(&o, "field-moving-arm-static-object", &stat, o.static_trials)?;
-    for (name, flags, train_day, test_day) in RUNS {
+    if let Some(only) = &o.only {
+        if let Some(bad) = only.iter().find(|n| !RUNS.iter().any(|r| r.name == *n)) {
+            bail!("--only: no run {bad}");
+        }
+    }
+    let mut made = BTreeMap::new();
+    for r in &RUNS {
         if o.only
             .as_ref()
-            .is_some_and(|v| !v.iter().any(|x| x == name))
+            .is_some_and(|v| !v.iter().any(|x| x == r.name))
         {
             continue;
         }
+        let train_data = datasets(&o, &mut made, r.train)?;
+        let test_data = datasets(&o, &mut made, r.test)?;
+        let (name, train_day, test_day) = (r.name, r.train_day, r.test_day);
         println!("\n## {name}: train day {train_day}, test day {test_day}");
-        let model = o.out.join(format!("model-{name}"));
+        let model = o.out.join(format!("model-{}", r.model_of.unwrap_or(name)));
         let t0 = Instant::now();
-        if !(o.reuse && model.join("detector.json").is_file()) {
-            let mut args: Vec<String> = [
-                "train",
-                "--data",
-                &s(&moving),
-                "--data",
-                &s(&stat),
-                "--out",
-                &s(&model),
-                "--train-days",
-                train_day,
-                "--seed",
-                &o.seed.to_string(),
-                "--no-progress",
-            ]
+        let trained = ["detector.json", "svm.json"]
             .iter()
-            .map(|x| x.to_string())
-            .collect();
-            args.extend(flags.iter().map(|x| x.to_string()));
+            .any(|f| model.join(f).is_file());
+        if !(trained && (o.reuse || r.model_of.is_some())) {
+            let mut args: Vec<String> = vec!["train".into()];
+            for d in &train_data {
+                args.extend(["--data".into(), s(d)]);
+            }
+            args.extend(
+                [
+                    "--out",
+                    &s(&model),
+                    "--train-days",
+                    train_day,
+                    "--seed",
+                    &o.seed.to_string(),
+                    "--no-progress",
+                ]
+                .iter()
+                .map(|x| x.to_string()),
+            );
+            args.extend(r.flags.iter().map(|x| x.to_string()));
             aurasense(&args)?;
         }
         let train_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let ev = study::evaluate(&[&moving, &stat], &model, test_day, true)?;
+        let test: Vec<&Path> = test_data.iter().map(PathBuf::as_path).collect();
+        let ev = study::evaluate(&test, &model, test_day, true)?;
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
+        summary["self_detection"] = study::self_detection(&ev, ev.model_threshold)?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or(serde_json::Value::Null);
-        println!(
-            "\ntraining {:.0} s (of which fitting {:.0} s, {} epochs, best {}), evaluation {eval_s:.0} s",
-            train_s,
-            report["train_seconds"].as_f64().unwrap_or(f64::NAN),
-            report["epochs"].as_array().map_or(0, Vec::len),
-            report["best_epoch"]
-        );
+        if report["classifier"] == "svm" {
+            println!(
+                "\ntraining {train_s:.0} s (of which fitting {:.1} s: C {}, gamma {:.4}, {} support vectors), evaluation {eval_s:.0} s",
+                report["fit_seconds"].as_f64().unwrap_or(f64::NAN),
+                report["C"],
+                report["gamma"].as_f64().unwrap_or(f64::NAN),
+                report["support_vectors"]
+            );
+        } else {
+            println!(
+                "\ntraining {train_s:.0} s (of which fitting {:.0} s, {} epochs, best {}), evaluation {eval_s:.0} s",
+                report["train_seconds"].as_f64().unwrap_or(f64::NAN),
+                report["epochs"].as_array().map_or(0, Vec::len),
+                report["best_epoch"]
+            );
+        }
         summary["run"] = name.into();
         summary["train_day"] = train_day.into();
         summary["test_day"] = test_day.into();

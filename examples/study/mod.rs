@@ -140,13 +140,39 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
         println!();
     }
     let r0 = &reports[0];
+    // the test day's own best case for the TNR target: its lowest threshold with
+    // TNR >= 99.5 % (a threshold no model may choose: it reads the test day)
+    let at_995 = match ev.roc.lowest_threshold_for_tnr(0.995) {
+        Ok(c) => {
+            let r = ev.report(c.threshold.clamp(0.0, 1.0), "given")?;
+            println!(
+                "\nAt the lowest threshold with TNR >= 99.5 % on day {test_day} ({:.3}): TPR static {} %, moving {} %, TNR {} %",
+                c.threshold,
+                pct(&r["tpr_static"]),
+                pct(&r["tpr_moving"]),
+                pct(&r["tnr"])
+            );
+            r
+        }
+        Err(e) => {
+            println!("\nNo threshold gives TNR >= 99.5 % on day {test_day}: {e}");
+            serde_json::Value::Null
+        }
+    };
+    let windows = if ev.has_window_scores() {
+        format!(
+            "window AUC {:.4}, window accuracy {} %",
+            r0["window_auc"].as_f64().unwrap_or(f64::NAN),
+            pct(&r0["window_accuracy"])
+        )
+    } else {
+        "no window scores (an SVM scores 0.3 s datapoints)".into()
+    };
     println!(
-        "\n{} positive / {} negative datapoints; datapoint ROC AUC {:.4}, window AUC {:.4}, window accuracy {} %",
+        "\n{} positive / {} negative datapoints; datapoint ROC AUC {:.4}, {windows}",
         r0["n_positive"],
         r0["n_negative"],
         r0["auc"].as_f64().unwrap_or(f64::NAN),
-        r0["window_auc"].as_f64().unwrap_or(f64::NAN),
-        pct(&r0["window_accuracy"])
     );
     println!("\nTable II: TPR per object (%), held-out day {test_day}\n");
     print!("| object | paper (0.717) | n |");
@@ -157,6 +183,9 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
     for (object, paper) in PAPER_TABLE_II {
         let key = sim_name(object);
         let n = &r0["per_object"][key.as_str()]["n"];
+        if n.is_null() {
+            continue; // not in this study
+        }
         print!("| {object} | {paper:.1} | {n} |");
         for r in &reports {
             print!(" {} |", pct(&r["per_object"][key.as_str()]["tpr"]));
@@ -167,7 +196,96 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
         "model_threshold": reports[0],
         "knee": reports[1],
         "paper_threshold": reports[2],
+        "test_day_tnr_995": at_995,
     }))
+}
+
+/// The nearest own link of a simulated recording, m: lsw-sim's manifest note
+/// `nearest own link X m` (absent from real recordings).
+fn nearest_own_link(rec: &aurasense_cli::data::Rec) -> Option<f64> {
+    let notes = rec.meta.notes.as_deref()?;
+    let rest = notes.split("nearest own link ").nth(1)?;
+    rest.split(" m").next()?.trim().parse().ok()
+}
+
+/// Own-link distances (m) that split the negatives in [`self_detection`].
+pub const OWN_LINK_BINS_M: [f64; 3] = [0.03, 0.05, 0.08];
+
+/// Prints and returns the obstacle-free datapoints and their false positives at
+/// `threshold`, binned by how near the arm's own wrist or hand came to the sensorised
+/// link in the recording (the simulator's self-detection events).
+///
+/// # Errors
+/// None today (kept fallible like the other tables).
+pub fn self_detection(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
+    // per bin: recordings, recordings with a false positive, datapoints, false positives
+    let mut bins = vec![[0u64; 4]; OWN_LINK_BINS_M.len() + 2];
+    let mut last: Option<(usize, usize, bool)> = None;
+    let flush = |bins: &mut Vec<[u64; 4]>, l: Option<(usize, usize, bool)>| {
+        if let Some((_, b, fp)) = l {
+            bins[b][0] += 1;
+            bins[b][1] += u64::from(fp);
+        }
+    };
+    for p in ev.points.iter().filter(|p| !p.positive) {
+        let rec = &ev.scored[p.trial].rec;
+        let b = match nearest_own_link(rec) {
+            None => OWN_LINK_BINS_M.len() + 1,
+            Some(d) => OWN_LINK_BINS_M
+                .iter()
+                .position(|&edge| d < edge)
+                .unwrap_or(OWN_LINK_BINS_M.len()),
+        };
+        let fp = p.score >= threshold;
+        match &mut last {
+            Some((t, _, any)) if *t == p.trial => *any |= fp,
+            _ => {
+                flush(&mut bins, last);
+                last = Some((p.trial, b, fp));
+            }
+        }
+        bins[b][2] += 1;
+        bins[b][3] += u64::from(fp);
+    }
+    flush(&mut bins, last);
+    let label = |b: usize| -> String {
+        let cm = |m: f64| format!("{:.0} cm", 100.0 * m);
+        match b {
+            0 => format!("< {}", cm(OWN_LINK_BINS_M[0])),
+            b if b < OWN_LINK_BINS_M.len() => {
+                format!(
+                    "{} to {}",
+                    cm(OWN_LINK_BINS_M[b - 1]),
+                    cm(OWN_LINK_BINS_M[b])
+                )
+            }
+            b if b == OWN_LINK_BINS_M.len() => format!(">= {}", cm(OWN_LINK_BINS_M[b - 1])),
+            _ => "not recorded".into(),
+        }
+    };
+    println!(
+        "
+Obstacle-free datapoints by the nearest own link in the recording, threshold {threshold:.3}
+"
+    );
+    println!("| nearest own link | recordings | with a false positive | datapoints | false positives | TNR (%) |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    let mut out = Vec::new();
+    for (b, [recs, with_fp, n, fp]) in bins.iter().enumerate() {
+        if *n == 0 {
+            continue;
+        }
+        let tnr = 100.0 * (n - fp) as f64 / *n as f64;
+        println!(
+            "| {} | {recs} | {with_fp} | {n} | {fp} | {tnr:.1} |",
+            label(b)
+        );
+        out.push(serde_json::json!({
+            "nearest_own_link": label(b), "recordings": recs, "recordings_with_fp": with_fp,
+            "datapoints": n, "false_positives": fp,
+        }));
+    }
+    Ok(serde_json::Value::Array(out))
 }
 
 /// Score traces of the first approach and the first obstacle-free recording.
