@@ -697,8 +697,9 @@ impl Int8Engine {
         // Head and softmax: p = 1 / (1 + exp(l0 - l1)).
         let h = self.head_w.len() / 2;
         let (w0, w1) = self.head_w.split_at(h);
+        let head = super::aligned(&ws.head);
         for (b, p) in out.iter_mut().enumerate() {
-            let x = &super::aligned(&ws.head)[b * h..(b + 1) * h];
+            let x = &head[b * h..(b + 1) * h];
             let l0 = super::dot(w0, x) + self.head_b[0];
             let l1 = super::dot(w1, x) + self.head_b[1];
             *p = 1.0 / (1.0 + (l0 - l1).exp());

@@ -606,7 +606,6 @@ impl Engine {
     }
 }
 
-/// A dot product with 16 independent accumulators (vectorisable).
 /// Bytes to which the workspaces align their buffers: one cache line, and the row of an
 /// AMX tile.
 const ALIGN: usize = 64;
@@ -646,6 +645,7 @@ pub(crate) fn aligned_mut<T>(v: &mut [T]) -> &mut [T] {
     &mut v[off..]
 }
 
+/// A dot product with 16 independent accumulators (vectorisable).
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 16];
     let ca = a.chunks_exact(16);
