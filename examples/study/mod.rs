@@ -5,6 +5,7 @@
 
 #![allow(dead_code)]
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -220,16 +221,10 @@ pub const OWN_LINK_BINS_M: [f64; 3] = [0.03, 0.05, 0.08];
 pub fn self_detection(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
     // per bin: recordings, recordings with a false positive, datapoints, false positives
     let mut bins = vec![[0u64; 4]; OWN_LINK_BINS_M.len() + 2];
-    let mut last: Option<(usize, usize, bool)> = None;
-    let flush = |bins: &mut Vec<[u64; 4]>, l: Option<(usize, usize, bool)>| {
-        if let Some((_, b, fp)) = l {
-            bins[b][0] += 1;
-            bins[b][1] += u64::from(fp);
-        }
-    };
+    // per recording: its bin, whether it has a false positive
+    let mut recordings: BTreeMap<usize, (usize, bool)> = BTreeMap::new();
     for p in ev.points.iter().filter(|p| !p.positive) {
-        let rec = &ev.scored[p.trial].rec;
-        let b = match nearest_own_link(rec) {
+        let b = match nearest_own_link(&ev.scored[p.trial].rec) {
             None => OWN_LINK_BINS_M.len() + 1,
             Some(d) => OWN_LINK_BINS_M
                 .iter()
@@ -237,17 +232,14 @@ pub fn self_detection(ev: &Evaluation, threshold: f64) -> Result<serde_json::Val
                 .unwrap_or(OWN_LINK_BINS_M.len()),
         };
         let fp = p.score >= threshold;
-        match &mut last {
-            Some((t, _, any)) if *t == p.trial => *any |= fp,
-            _ => {
-                flush(&mut bins, last);
-                last = Some((p.trial, b, fp));
-            }
-        }
+        recordings.entry(p.trial).or_insert((b, false)).1 |= fp;
         bins[b][2] += 1;
         bins[b][3] += u64::from(fp);
     }
-    flush(&mut bins, last);
+    for &(b, fp) in recordings.values() {
+        bins[b][0] += 1;
+        bins[b][1] += u64::from(fp);
+    }
     let label = |b: usize| -> String {
         let cm = |m: f64| format!("{:.0} cm", 100.0 * m);
         match b {

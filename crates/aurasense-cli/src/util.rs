@@ -44,6 +44,39 @@ pub fn temp_path(path: &Path) -> PathBuf {
     sibling(path, "tmp")
 }
 
+/// Moves the finished folder `tmp` to `out` (`what` names it in messages): a rename
+/// when nothing is at `out`; otherwise the old `out` is renamed aside first (put back
+/// if the rename fails) and removed last. The new folder is in place by then, so a
+/// failure to remove the old one is a warning, not an error.
+///
+/// # Errors
+/// A rename that fails (`out` is then as it was).
+pub fn replace_dir(tmp: &Path, out: &Path, what: &str) -> Result<()> {
+    let shown = out.display();
+    if std::fs::symlink_metadata(out).is_err() {
+        return std::fs::rename(tmp, out)
+            .with_context(|| format!("cannot rename {} to {shown}", tmp.display()));
+    }
+    let aside = sibling(out, "old");
+    if std::fs::symlink_metadata(&aside).is_ok() {
+        std::fs::remove_dir_all(&aside)
+            .with_context(|| format!("cannot remove stale {}", aside.display()))?;
+    }
+    std::fs::rename(out, &aside)
+        .with_context(|| format!("cannot move the old {shown} aside to {}", aside.display()))?;
+    if let Err(e) = std::fs::rename(tmp, out) {
+        let _ = std::fs::rename(&aside, out);
+        return Err(e).with_context(|| format!("cannot rename {} to {shown}", tmp.display()));
+    }
+    if let Err(e) = std::fs::remove_dir_all(&aside) {
+        eprintln!(
+            "warning: the new {what} is in {shown}, but the old one could not be removed from {} ({e})",
+            aside.display()
+        );
+    }
+    Ok(())
+}
+
 /// A temporary sibling of `path` that keeps its extension last (`.NAME.tmp-PID.EXT`),
 /// for writers that pick the format from the extension (the plot backends).
 pub fn temp_path_keeping_extension(path: &Path) -> PathBuf {

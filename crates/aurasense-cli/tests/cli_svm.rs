@@ -349,16 +349,7 @@ fn only_eval_takes_an_svm_folder() {
     ]);
     assert!(msg.contains("SVM"), "{msg}");
     let plots = f.dir.join("plots");
-    ok(&[
-        "eval",
-        "--data",
-        &data,
-        "--model",
-        &m,
-        "--plots",
-        &s(&plots),
-        "--no-progress",
-    ]);
+    eval(&f.data, &f.model, &["--plots", &s(&plots)]);
     assert!(plots.join("roc.png").is_file());
     assert!(!plots.join("window_roc.png").exists());
 }

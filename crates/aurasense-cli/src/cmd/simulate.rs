@@ -380,19 +380,6 @@ fn check_target(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// A sibling of `path` named `.NAME.TAG-PID`.
-fn sibling(path: &Path, tag: &str) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let s = format!(".{name}.{tag}-{}", std::process::id());
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.join(s),
-        _ => PathBuf::from(s),
-    }
-}
-
 /// A folder removed when dropped, unless [`TempDir::keep`] was called.
 struct TempDir {
     path: PathBuf,
@@ -429,35 +416,11 @@ impl Drop for TempDir {
 }
 
 /// Renames the finished dataset `tmp` to `out`, replacing an empty folder or an old
-/// dataset there (renamed aside first, removed last).
+/// dataset there ([`util::replace_dir`]).
 fn move_into_place(tmp: TempDir, out: &Path) -> Result<()> {
     check_target(out)?;
-    let shown = out.display();
-    if std::fs::symlink_metadata(out).is_err() {
-        std::fs::rename(tmp.path(), out)
-            .with_context(|| format!("cannot rename {} to {shown}", tmp.path().display()))?;
-        tmp.keep();
-        return Ok(());
-    }
-    let aside = sibling(out, "old");
-    if aside.exists() {
-        std::fs::remove_dir_all(&aside)
-            .with_context(|| format!("cannot remove stale {}", aside.display()))?;
-    }
-    std::fs::rename(out, &aside)
-        .with_context(|| format!("cannot move the old {shown} aside to {}", aside.display()))?;
-    if let Err(e) = std::fs::rename(tmp.path(), out) {
-        let _ = std::fs::rename(&aside, out);
-        return Err(e)
-            .with_context(|| format!("cannot rename {} to {shown}", tmp.path().display()));
-    }
+    util::replace_dir(tmp.path(), out, "dataset")?;
     tmp.keep();
-    if let Err(e) = std::fs::remove_dir_all(&aside) {
-        eprintln!(
-            "warning: the new dataset is in {shown}, but the old one could not be removed from {} ({e})",
-            aside.display()
-        );
-    }
     Ok(())
 }
 

@@ -77,10 +77,6 @@ pub const REPORT_FILE: &str = "report.json";
 pub const CLASSIFIER: &str = "svm";
 /// The datapoint score at decision value 0: the SVM's own threshold.
 pub const MODEL_THRESHOLD: f64 = 0.5;
-/// Seconds before impact where the positive window starts (the paper's).
-const POS_START_S: f64 = 0.5;
-/// Score windows per datapoint and per CNN context (0.3 s of 0.01 s windows).
-const N_WINDOWS: usize = 30;
 /// Folds of the cross-validation.
 const FOLDS: usize = 5;
 
@@ -135,15 +131,17 @@ pub fn refuse(dir: &Path, command: &str) -> Result<()> {
 }
 
 /// The SVM feature settings for signals of `fs` / `carrier`: lsw-nn's defaults with
-/// this rate and carrier and a window of 30 windows of `round(0.01 fs)` samples.
+/// this rate and carrier and a window of one datapoint (the detector's 30 windows
+/// of `round(0.01 fs)` samples).
 ///
 /// # Errors
-/// Settings lsw-nn refuses (a rate too low for the bands, for example).
+/// Settings lsw-nn or the evaluation protocol refuse (a rate too low for the bands,
+/// for example).
 pub fn feature_config(fs: f64, carrier: f64) -> Result<SvmFeatureConfig> {
     let cfg = SvmFeatureConfig {
         sample_rate_hz: fs,
         carrier_hz: carrier,
-        window: N_WINDOWS * window_len(fs),
+        window: datapoint_len(&eval_config(fs)?),
         ..SvmFeatureConfig::default()
     };
     cfg.validate()
@@ -151,9 +149,9 @@ pub fn feature_config(fs: f64, carrier: f64) -> Result<SvmFeatureConfig> {
     Ok(cfg)
 }
 
-/// Samples per 0.01 s score window (the CNN's).
-fn window_len(fs: f64) -> usize {
-    ((0.01 * fs).round() as usize).max(1)
+/// Samples of one datapoint: the detector's `n_windows` score windows.
+fn datapoint_len(ecfg: &EvalConfig) -> usize {
+    ecfg.detector.n_windows * ecfg.window_samples().max(1) as usize
 }
 
 impl SvmModel {
@@ -276,7 +274,7 @@ fn training_rows(
     match rec.meta.impact_time_s {
         Some(t) => {
             // input sample s is front-end output s - origin (as train.rs's `sequence`)
-            let a = (((t - POS_START_S) * fs).round() as i64).saturating_sub(origin);
+            let a = train::output_index(t - train::POS_START_S, fs, origin);
             let end = a.saturating_add(n as i64);
             if a < 0 || end > z.len() as i64 {
                 bail!(
@@ -313,8 +311,8 @@ fn evenly(n: usize, keep: usize) -> Vec<usize> {
     (0..keep).map(|i| i * n / keep).collect()
 }
 
-/// Writes the model folder `out` atomically: a temporary sibling, renamed over `out`
-/// (an existing folder is renamed aside first and removed last).
+/// Writes the model folder `out` atomically: a temporary sibling, moved over `out` by
+/// [`util::replace_dir`].
 fn write_folder(out: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     util::ensure_parent(out)?;
     let tmp = util::temp_path(out);
@@ -325,25 +323,7 @@ fn write_folder(out: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()
         }
         std::fs::create_dir(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         fill(&tmp)?;
-        if std::fs::symlink_metadata(out).is_ok() {
-            let old = util::sibling(out, "old");
-            if std::fs::symlink_metadata(&old).is_ok() {
-                std::fs::remove_dir_all(&old)
-                    .with_context(|| format!("cannot remove {}", old.display()))?;
-            }
-            std::fs::rename(out, &old)
-                .with_context(|| format!("cannot move {} aside", out.display()))?;
-            if let Err(e) = std::fs::rename(&tmp, out) {
-                let _ = std::fs::rename(&old, out);
-                return Err(e).with_context(|| format!("cannot rename to {}", out.display()));
-            }
-            std::fs::remove_dir_all(&old)
-                .with_context(|| format!("cannot remove {}", old.display()))?;
-        } else {
-            std::fs::rename(&tmp, out)
-                .with_context(|| format!("cannot rename to {}", out.display()))?;
-        }
-        Ok(())
+        util::replace_dir(&tmp, out, "model")
     })();
     if res.is_err() && std::fs::symlink_metadata(&tmp).is_ok() {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -499,14 +479,15 @@ fn eval_config(fs: f64) -> Result<EvalConfig> {
     Ok(ecfg)
 }
 
-/// The window grid the streaming pipeline gives a CNN on `z_len` front-end samples:
-/// the recording time where window 0 starts and the number of windows.
-pub fn window_grid(z_len: usize, origin: i64, fs: f64) -> (f64, usize) {
-    let w = window_len(fs);
-    let c = N_WINDOWS * w;
+/// The window grid the streaming pipeline gives a CNN on `z_len` front-end samples
+/// (score windows of `ecfg`, each after a context of one datapoint): the recording
+/// time where window 0 starts and the number of windows.
+pub fn window_grid(z_len: usize, origin: i64, ecfg: &EvalConfig) -> (f64, usize) {
+    let w = ecfg.window_samples().max(1) as usize;
+    let c = datapoint_len(ecfg);
     let start = origin + (c - w) as i64;
     let n = if z_len >= c { (z_len - c) / w + 1 } else { 0 };
-    (start as f64 / fs, n)
+    (start as f64 / ecfg.sample_rate_hz, n)
 }
 
 /// One recording's datapoints, scored by the SVM (their `trial` is 0).
@@ -534,7 +515,7 @@ fn score_recording(
     let dur = x.len() as f64 / fe.sample_rate;
     let z = FrontEnd::analytic(fe, &x).with_context(|| format!("recording {}", r.meta.id))?;
     drop(x);
-    let (start_s, n_windows) = window_grid(z.len(), origin, fe.sample_rate);
+    let (start_s, n_windows) = window_grid(z.len(), origin, ecfg);
     if n_windows == 0 {
         bail!(
             "recording {}: {} samples: too short for one 0.01 s window after its 0.3 s context",
@@ -595,13 +576,12 @@ pub fn evaluate(a: &eval::Args, threads: usize) -> Result<Evaluation> {
     let model = SvmModel::load(&a.model)?;
     let fs = model.config.front_end.sample_rate;
     let ecfg = eval_config(fs)?;
-    if ecfg.detector.n_windows as i64 * ecfg.window_samples() != model.config.features.window as i64
-    {
+    if datapoint_len(&ecfg) != model.config.features.window {
         bail!(
             "model {}: the SVM's window is {} samples, the datapoints' {}",
             a.model.display(),
             model.config.features.window,
-            ecfg.detector.n_windows as i64 * ecfg.window_samples()
+            datapoint_len(&ecfg)
         );
     }
     let origin = FrontEnd::new(&model.config.front_end)?.origin_samples();
@@ -625,18 +605,20 @@ pub fn evaluate(a: &eval::Args, threads: usize) -> Result<Evaluation> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
     #[test]
     fn the_window_grid_is_the_pipelines() {
         // 96 kHz: window 960, context 28 800; origin 1920 (20 ms warm-up)
-        let (s, n) = window_grid(28_800, 1920, 96_000.0);
+        let e = eval_config(96_000.0).unwrap();
+        let (s, n) = window_grid(28_800, 1920, &e);
         assert_eq!(n, 1);
         assert!((s - (1920.0 + 27_840.0) / 96_000.0).abs() < 1e-12);
-        assert_eq!(window_grid(28_799, 1920, 96_000.0).1, 0);
-        assert_eq!(window_grid(28_800 + 959, 1920, 96_000.0).1, 1);
-        assert_eq!(window_grid(28_800 + 960, 1920, 96_000.0).1, 2);
+        assert_eq!(window_grid(28_799, 1920, &e).1, 0);
+        assert_eq!(window_grid(28_800 + 959, 1920, &e).1, 1);
+        assert_eq!(window_grid(28_800 + 960, 1920, &e).1, 2);
     }
 
     #[test]

@@ -37,8 +37,14 @@ use crate::data::{self, Rec};
 use crate::util;
 
 /// Seconds before impact where the positive window starts and ends (the paper's).
-const POS_START_S: f64 = 0.5;
+pub(crate) const POS_START_S: f64 = 0.5;
 const POS_END_S: f64 = 0.2;
+
+/// The front-end output index of recording time `s` (input sample `round(s fs)`; the
+/// front end's output `k` is input sample `k + origin`).
+pub(crate) fn output_index(s: f64, fs: f64, origin: i64) -> i64 {
+    ((s * fs).round() as i64).saturating_sub(origin)
+}
 /// Bounds on sizes from flags (see their `--help`).
 const MAX_STEPS: usize = 1_000_000;
 const MAX_EPOCHS: usize = 10_000;
@@ -404,8 +410,10 @@ fn sequence(
     match rec.meta.impact_time_s {
         Some(t) => {
             // input sample s is front-end output s - origin
-            let to_z = |s: f64| (s * fs).round() as i64 - origin;
-            let (a, b) = (to_z(t - POS_START_S), to_z(t - POS_END_S));
+            let (a, b) = (
+                output_index(t - POS_START_S, fs, origin),
+                output_index(t - POS_END_S, fs, origin),
+            );
             if a < (cfg.context - cfg.window) as i64 || b > z.len() as i64 {
                 bail!(
                     "{}: impact at {t} s leaves no full positive window with its 0.3 s context",
