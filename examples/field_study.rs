@@ -12,7 +12,9 @@
 //! approaches), `field-moving-arm-static-object` (default 60 per day),
 //! `field-static-arm` (24 x K x 2), each with the simulator's negatives, and a second
 //! recording session of obstacle-free runs on day 1 (`simulate --session 1 --trials 0`:
-//! 288 of the moving-arm kind, 60 of the static-object kind). It then trains on the
+//! 288 of the moving-arm kind, 60 of the static-object kind) and a third session of
+//! approaches alone on day 1 (`simulate --session 2 --days 1 --negatives 0`: 576 and
+//! 60). It then trains on the
 //! training day and evaluates on the held-out day through the streaming pipeline, for
 //! each of these runs:
 //!
@@ -26,6 +28,8 @@
 //! | `four-channel-static-object` | the model of `four-channel` | tested on `field-moving-arm-static-object` alone | day 1 → day 2 |
 //! | `four-channel-more-negatives` | as `four-channel-long` | the same, with the 348 extra obstacle-free runs on day 1 | day 1 → day 2 |
 //! | `wide-more-negatives` | as `four-channel-more-negatives` with 64 channels in place of 32 | the same | day 1 → day 2 |
+//! | `four-channel-more-data` | as `four-channel-long` | the same as `four-channel-more-negatives`, with a third session of approaches on day 1 (as many again) | day 1 → day 2 |
+//! | `own-link` | as `four-channel-more-negatives`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-negatives` | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -100,8 +104,10 @@ struct Data {
 
 /// Obstacle-free recordings alone, of a second session on day 1.
 const SESSION_1_DAY_1: &[&str] = &["--session", "1", "--trials", "0", "--days", "1"];
+/// Approaches alone, of a third session on day 1.
+const SESSION_2_DAY_1: &[&str] = &["--session", "2", "--days", "1"];
 
-const DATA: [Data; 5] = [
+const DATA: [Data; 7] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -136,6 +142,24 @@ const DATA: [Data; 5] = [
         flags: SESSION_1_DAY_1,
         negatives: Some("60"),
     },
+    // Session 2: as many approaches again on day 1 (24 per object, 60 of the static
+    // object), with no obstacle-free run.
+    Data {
+        key: "moving-positives",
+        dir: "data-moving-positives",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_2_DAY_1,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "static-positives",
+        dir: "data-static-positives",
+        scenario: "field-moving-arm-static-object",
+        trials: Some(false),
+        flags: SESSION_2_DAY_1,
+        negatives: Some("0"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -163,6 +187,17 @@ const MOVING: &[&str] = &["moving", "static"];
 const STATIC_ARM: &[&str] = &["static-arm"];
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
 const SVM: &[&str] = &["--classifier", "svm"];
+/// `four-channel-long`'s schedule with the own-link channels beside the sound.
+const OWN: &[&str] = &[
+    "--features",
+    "envelope,phase,context,context_phase,own,own_cos,own_sin",
+    "--epochs",
+    "80",
+    "--patience",
+    "10",
+    "--cosine",
+    "0.05",
+];
 
 /// A run trained on day 1 and tested on day 2.
 const fn day1(
@@ -183,7 +218,7 @@ const fn day1(
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 12] = [
+const RUNS: [Run; 14] = [
     day1("four-channel", &[], MOVING, MOVING),
     Run {
         train_day: "2",
@@ -221,6 +256,25 @@ const RUNS: [Run; 12] = [
             "--cosine",
             "0.05",
         ],
+        &["moving", "static", "moving-negatives", "static-negatives"],
+        MOVING,
+    ),
+    day1(
+        "four-channel-more-data",
+        LONG,
+        &[
+            "moving",
+            "static",
+            "moving-negatives",
+            "static-negatives",
+            "moving-positives",
+            "static-positives",
+        ],
+        MOVING,
+    ),
+    day1(
+        "own-link",
+        OWN,
         &["moving", "static", "moving-negatives", "static-negatives"],
         MOVING,
     ),

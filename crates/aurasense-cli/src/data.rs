@@ -4,10 +4,13 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use anyhow::{bail, Context, Result};
 use lsw_hw::{Dataset, RecordingMeta};
+use lsw_runtime::offline::{self, RecordingRun};
+use lsw_runtime::{Model, OwnTrack, PipelineConfig};
+use lsw_sim::arm::SelfGeometry;
 
 /// Scenario of the paper's static-object approaches with the arm moving.
 pub const STATIC_OBJECT_SCENARIO: &str = "field-moving-arm-static-object";
@@ -27,6 +30,11 @@ pub struct Rec {
     pub meta: RecordingMeta,
     /// Its WAV file.
     pub wav: PathBuf,
+    /// Its joint-state track, if it has one.
+    pub joints: Option<PathBuf>,
+    /// The arm's self geometry of its dataset, if known: a simulated dataset's
+    /// (`simulation.json`); no other self model is read yet.
+    pub self_model: Option<Arc<SelfGeometry>>,
 }
 
 impl Rec {
@@ -85,12 +93,15 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
     for (i, d) in dirs.iter().enumerate() {
         let ds =
             Dataset::open(d).with_context(|| format!("cannot open dataset {}", d.display()))?;
+        let self_model = self_geometry(d)?.map(Arc::new);
         for m in ds.recordings() {
             if days.contains(&m.day) {
                 out.push(Rec {
                     dataset: i,
                     meta: m.clone(),
                     wav: ds.wav_path(m),
+                    joints: m.joints_file.as_ref().map(|j| d.join(j)),
+                    self_model: self_model.clone(),
                 });
             }
         }
@@ -99,6 +110,69 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
         bail!("no recording of day {days:?} in {}", list(dirs));
     }
     Ok(out)
+}
+
+/// The simulated arm's self geometry from a dataset's `simulation.json` (its
+/// `config.link`); `None` for a dataset without one (a recording of a real rig).
+///
+/// # Errors
+/// A `simulation.json` that cannot be read or holds no valid link config.
+fn self_geometry(dir: &Path) -> Result<Option<SelfGeometry>> {
+    let path = dir.join(lsw_sim::SIMULATION_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = crate::util::read_small(&path)?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let cfg: lsw_sim::SimConfig = serde_json::from_value(v["config"].clone())
+        .with_context(|| format!("{}: its `config` is not a simulator config", path.display()))?;
+    cfg.validate()
+        .with_context(|| format!("{}: its `config`", path.display()))?;
+    Ok(Some(SelfGeometry::new(cfg.link)))
+}
+
+/// A recording's own-link clearance track: its joint-state track through its
+/// dataset's self geometry.
+///
+/// # Errors
+/// A recording without a joint-state track, a dataset without a self model, or an
+/// unreadable track.
+pub fn own_track(rec: &Rec) -> Result<OwnTrack> {
+    let id = &rec.meta.id;
+    let Some(path) = &rec.joints else {
+        bail!(
+            "recording {id}: the model needs the arm's own-link clearance, but the recording has no joint-state track (`joints_file`)"
+        );
+    };
+    let Some(model) = &rec.self_model else {
+        bail!(
+            "recording {id}: the model needs the arm's own-link clearance, but its dataset has no self model (only simulated datasets carry one, in simulation.json)"
+        );
+    };
+    let joints = lsw_hw::read_joints(path).with_context(|| format!("recording {id}"))?;
+    OwnTrack::new(&joints, model.as_ref()).with_context(|| format!("recording {id}"))
+}
+
+/// Runs a recording's samples `x` through the streaming pipeline, with its own-link
+/// clearance as the second input when the model needs it.
+///
+/// # Errors
+/// As [`own_track`] and [`offline::run_samples`].
+pub fn run_recording(
+    rec: &Rec,
+    x: Vec<f32>,
+    model: &Model,
+    cfg: &PipelineConfig,
+) -> Result<RecordingRun> {
+    let fs = rec.meta.sample_rate;
+    let run = if model.config().needs_own() {
+        let own = own_track(rec)?;
+        offline::run_samples_with_own(x, fs, model, cfg, Box::new(own))
+    } else {
+        offline::run_samples(x, fs, model, cfg)
+    };
+    run.with_context(|| format!("{}: scoring", rec.meta.id))
 }
 
 fn list(dirs: &[PathBuf]) -> String {

@@ -400,3 +400,32 @@ pub fn folder_files(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+/// The largest small text file (`simulation.json`) [`read_small`] reads, bytes.
+pub const MAX_SMALL_FILE_BYTES: u64 = 16 << 20;
+
+/// Reads a small text file, refusing one over [`MAX_SMALL_FILE_BYTES`] before reading
+/// it.
+///
+/// # Errors
+/// A file that cannot be read, is not UTF-8 or is too large.
+pub fn read_small(path: &Path) -> Result<String> {
+    use std::io::Read as _;
+    let shown = path.display();
+    let f = std::fs::File::open(path).with_context(|| format!("cannot open {shown}"))?;
+    let len = f
+        .metadata()
+        .with_context(|| format!("cannot read {shown}"))?
+        .len();
+    if len > MAX_SMALL_FILE_BYTES {
+        bail!("{shown}: {len} bytes, at most {MAX_SMALL_FILE_BYTES}");
+    }
+    let mut text = String::new();
+    f.take(MAX_SMALL_FILE_BYTES + 1)
+        .read_to_string(&mut text)
+        .with_context(|| format!("cannot read {shown}"))?;
+    if text.len() as u64 > MAX_SMALL_FILE_BYTES {
+        bail!("{shown}: grew past {MAX_SMALL_FILE_BYTES} bytes while read");
+    }
+    Ok(text)
+}

@@ -1224,16 +1224,21 @@ fn zero_samples_or_too_few_for_a_block_is_an_error() {
             .unwrap()
             .iter()
             .find(|r| r["day"] == day && r["impact_time_s"].is_null())
-            .unwrap()["file"]
-            .as_str()
             .unwrap()
-            .to_string()
+            .clone()
     };
     for (kind, samples) in [("empty", vec![]), ("short", tone(0.25, 19_000.0, 100))] {
         for day in [1, 2] {
             let d = dir.join(format!("data-{kind}-day{day}"));
             copy_dir(&f.data, &d);
-            lsw_hw::wav::write_mono(d.join(negative(day)), &samples, FS).unwrap();
+            let rec = negative(day);
+            lsw_hw::wav::write_mono(d.join(rec["file"].as_str().unwrap()), &samples, FS).unwrap();
+            // its joint-state log ends with it: the first row alone
+            if let Some(j) = rec["joints_file"].as_str() {
+                let text = std::fs::read_to_string(d.join(j)).unwrap();
+                let first: Vec<&str> = text.lines().take(2).collect();
+                std::fs::write(d.join(j), first.join("\n") + "\n").unwrap();
+            }
         }
     }
 

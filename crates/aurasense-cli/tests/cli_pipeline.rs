@@ -39,28 +39,8 @@ fn fixture() -> &'static Fixture {
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("data");
         let model = dir.join("model");
-        let s = |p: &Path| p.to_str().unwrap().to_string();
         common::simulate(&data, "field-moving-arm-static-object", 3, 3, 2);
-        ok(&[
-            "train",
-            "--data",
-            &s(&data),
-            "--out",
-            &s(&model),
-            "--channels",
-            "4",
-            "--layers",
-            "3",
-            "--steps",
-            "4",
-            "--epochs",
-            "2",
-            "--batch",
-            "4",
-            "--val-fraction",
-            "0.34",
-            "--no-progress",
-        ]);
+        common::train_tiny(&data, &model, &[]);
         Fixture { dir, data, model }
     })
 }

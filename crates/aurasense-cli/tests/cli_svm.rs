@@ -13,17 +13,7 @@ use lsw_dsp::frontend::{FrontEnd, FrontEndConfig};
 use lsw_nn::{svm_features, Svm, SvmFeatureConfig};
 
 mod common;
-use common::{ok, run, s};
-
-/// `aurasense eval --data DATA --model MODEL EXTRA... --no-progress`, which must succeed:
-/// its stdout.
-fn eval(data: &Path, model: &Path, extra: &[&str]) -> String {
-    let (data, model) = (s(data), s(model));
-    let mut args = vec!["eval", "--data", &data, "--model", &model];
-    args.extend_from_slice(extra);
-    args.push("--no-progress");
-    ok(&args)
-}
+use common::{eval, ok, run, s};
 
 /// A failing command: exit code 1 and its one-line message.
 fn fails(args: &[&str]) -> String {

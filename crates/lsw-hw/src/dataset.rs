@@ -9,6 +9,7 @@ use lsw_core::ArmMotion;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{HwError, Result};
+use crate::joint_track::{parse_joints, read_joints, JointTrack};
 use crate::wav::{decode_into, open_mono, read_mono, WavInfo};
 use crate::wav_stream::{WavRecorder, WavSink, WavSinkConfig};
 use crate::Durability;
@@ -74,6 +75,11 @@ pub struct RecordingMeta {
     /// surface over time, relative to the dataset folder.
     #[serde(default)]
     pub track_file: Option<String>,
+    /// A CSV file `time_s,NAME,...` with the robot's joint positions over time (see
+    /// [`JointTrack`]), relative to the dataset folder. Absent from the manifest when
+    /// `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints_file: Option<String>,
     /// Free text.
     #[serde(default)]
     pub notes: Option<String>,
@@ -166,6 +172,7 @@ impl RecordingMeta {
             position_m: None,
             speed_m_s: None,
             track_file: None,
+            joints_file: None,
             notes: None,
         }
     }
@@ -197,6 +204,9 @@ impl RecordingMeta {
         check_rel_path(id, "file", &self.file)?;
         if let Some(t) = &self.track_file {
             check_rel_path(id, "track_file", t)?;
+        }
+        if let Some(j) = &self.joints_file {
+            check_rel_path(id, "joints_file", j)?;
         }
         if self.sample_rate == 0 {
             return Err(meta_err(id, "sample_rate", "must be positive"));
@@ -339,7 +349,7 @@ pub fn validate_track(track_file: impl AsRef<Path>, points: &[TrackPoint]) -> Re
 
 /// Reads a whole small file as text, refusing one larger than `max` bytes before
 /// reading it.
-fn read_limited(path: &Path, max: u64) -> Result<String> {
+pub(crate) fn read_limited(path: &Path, max: u64) -> Result<String> {
     let io = |e| HwError::io(path, e);
     let file = File::open(path).map_err(io)?;
     let len = file.metadata().map_err(io)?.len();
@@ -375,17 +385,27 @@ pub fn read_track(path: impl AsRef<Path>) -> Result<Vec<TrackPoint>> {
     parse_track(path, &text)
 }
 
-fn parse_track(path: &Path, text: &str) -> Result<Vec<TrackPoint>> {
-    let terr = |line: usize, reason: String| HwError::Track {
+/// The lines of a track CSV that hold data, numbered from 1 and trimmed: blank lines
+/// and `#` comments dropped.
+pub(crate) fn csv_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+}
+
+/// A [`HwError::Track`] at `line` of `path`.
+pub(crate) fn track_error(path: &Path, line: usize, reason: String) -> HwError {
+    HwError::Track {
         path: path.to_path_buf(),
         line,
         reason,
-    };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    }
+}
+
+fn parse_track(path: &Path, text: &str) -> Result<Vec<TrackPoint>> {
+    let terr = |line: usize, reason: String| track_error(path, line, reason);
+    let mut lines = csv_lines(text);
     match lines.next() {
         Some((_, h)) if h.replace(' ', "") == TRACK_HEADER => {}
         Some((n, h)) => return Err(terr(n, format!("header `{h}`, expected `{TRACK_HEADER}`"))),
@@ -575,7 +595,20 @@ impl Dataset {
             if let Some(track) = &meta.track_file {
                 let tpath = dir.join(track);
                 let points = read_track(&tpath)?;
-                check_track_fits(&meta.id, &tpath, &points, &wav, duration)?;
+                let times: Vec<f64> = points.iter().map(|p| p.time_s).collect();
+                check_fits(&meta.id, "track_file", &tpath, &times, &wav, duration)?;
+            }
+            if let Some(joints) = &meta.joints_file {
+                let jpath = dir.join(joints);
+                let track = read_joints(&jpath)?;
+                check_fits(
+                    &meta.id,
+                    "joints_file",
+                    &jpath,
+                    track.times_s(),
+                    &wav,
+                    duration,
+                )?;
             }
             lengths.push(len);
         }
@@ -657,6 +690,17 @@ impl Dataset {
             .map(|t| read_track(self.dir.join(t)))
             .transpose()
     }
+
+    /// Loads a recording's joint-state track, `None` if it has none.
+    ///
+    /// # Errors
+    /// As [`read_joints`].
+    pub fn load_joints(&self, meta: &RecordingMeta) -> Result<Option<JointTrack>> {
+        meta.joints_file
+            .as_ref()
+            .map(|j| read_joints(self.dir.join(j)))
+            .transpose()
+    }
 }
 
 /// Reads a float WAV to its end through `buf` (grown to at most [`SCAN_BLOCK`]),
@@ -690,32 +734,33 @@ fn scan_finite<R: Read>(
     Ok(())
 }
 
-/// Refuses a track that ends more than one track period (its mean row spacing) or
-/// 0.1 s, whichever is larger, after the end of its WAV.
-fn check_track_fits(
+/// Refuses a track (obstacle or joints: `field` names it, `times` are its rows'
+/// times) that ends more than one track period (its mean row spacing) or 0.1 s,
+/// whichever is larger, after the end of its WAV.
+fn check_fits(
     id: &str,
-    track_file: &Path,
-    points: &[TrackPoint],
+    field: &'static str,
+    file: &Path,
+    times: &[f64],
     wav: &Path,
     duration_s: f64,
 ) -> Result<()> {
-    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+    let (Some(&first), Some(&last)) = (times.first(), times.last()) else {
         return Ok(());
     };
-    let period = if points.len() > 1 {
-        (last.time_s - first.time_s) / (points.len() - 1) as f64
+    let period = if times.len() > 1 {
+        (last - first) / (times.len() - 1) as f64
     } else {
         0.0
     };
     let slack = period.max(0.1);
-    if last.time_s > duration_s + slack {
+    if last > duration_s + slack {
         return Err(meta_err(
             id,
-            "track_file",
+            field,
             format!(
-                "track `{}` ends at {} s, after the end of its WAV `{}` ({duration_s} s) by more than {slack} s (one track period or 0.1 s, whichever is larger)",
-                track_file.display(),
-                last.time_s,
+                "track `{}` ends at {last} s, after the end of its WAV `{}` ({duration_s} s) by more than {slack} s (one track period or 0.1 s, whichever is larger)",
+                file.display(),
                 wav.display()
             ),
         ));
@@ -874,7 +919,23 @@ impl DatasetWriter {
     }
 
     /// Writes one recording: `samples` to `meta.file` and `track` (if any) to
-    /// `meta.track_file` (set to `ID_track.csv` if `None`).
+    /// `meta.track_file` (set to `ID_track.csv` if `None`). The same as
+    /// [`add_recording`](Self::add_recording) without a joint track.
+    ///
+    /// # Errors
+    /// As [`add_recording`](Self::add_recording).
+    pub fn add(
+        &mut self,
+        meta: RecordingMeta,
+        samples: &[f32],
+        track: Option<&[TrackPoint]>,
+    ) -> Result<()> {
+        self.add_recording(meta, samples, track, None)
+    }
+
+    /// Writes one recording: `samples` to `meta.file`, `track` (if any) to
+    /// `meta.track_file` (set to `ID_track.csv` if `None`) and `joints` (if any) to
+    /// `meta.joints_file` (set to `ID_joints.csv` if `None`).
     ///
     /// Everything is checked before anything is written: a refused recording leaves
     /// the folder as it was.
@@ -882,20 +943,25 @@ impl DatasetWriter {
     /// # Errors
     /// [`RecordingMeta::validate`]'s; [`HwError::DuplicateId`];
     /// [`HwError::InvalidMeta`] if `impact_time_s` is after the end of `samples`,
-    /// `meta.track_file` is set without a `track`, the track ends after the samples
-    /// (as [`Dataset::open`] checks) or `meta.file` / `meta.track_file` is a file
-    /// this writer already wrote, `manifest.json`, or ends in `.partial` (the
-    /// writers' temporary suffix); [`HwError::Track`] ([`validate_track`]'s) for an
-    /// empty or non-increasing track or non-finite or negative values;
-    /// [`HwError::NonFinite`]; [`HwError::Io`].
-    pub fn add(
+    /// `meta.track_file` is set without a `track` or `meta.joints_file` without
+    /// `joints`, a track ends after the samples (as [`Dataset::open`] checks), or
+    /// `meta.file` / `meta.track_file` / `meta.joints_file` is a file this writer
+    /// already wrote, another file of the same recording, `manifest.json`, or ends in
+    /// `.partial` (the writers' temporary suffix); [`HwError::Track`]
+    /// ([`validate_track`]'s) for an empty or non-increasing track or non-finite or
+    /// negative values; [`HwError::NonFinite`]; [`HwError::Io`].
+    pub fn add_recording(
         &mut self,
         mut meta: RecordingMeta,
         samples: &[f32],
         track: Option<&[TrackPoint]>,
+        joints: Option<&JointTrack>,
     ) -> Result<()> {
         if track.is_some() && meta.track_file.is_none() {
             meta.track_file = Some(format!("{}_track.csv", meta.id));
+        }
+        if joints.is_some() && meta.joints_file.is_none() {
+            meta.joints_file = Some(format!("{}_joints.csv", meta.id));
         }
         meta.validate()?;
         if self.ids.contains(&meta.id) {
@@ -906,6 +972,13 @@ impl DatasetWriter {
                 &meta.id,
                 "track_file",
                 "is set but no track was given",
+            ));
+        }
+        if meta.joints_file.is_some() && joints.is_none() {
+            return Err(meta_err(
+                &meta.id,
+                "joints_file",
+                "is set but no joint track was given",
             ));
         }
         lsw_core::check_finite("samples", samples)?;
@@ -919,39 +992,48 @@ impl DatasetWriter {
                 ));
             }
         }
+        let wav_path = self.dir.join(&meta.file);
         let wav_key = self.check_free(&meta.id, "file", &meta.file)?;
+        let mut own = vec![wav_key.clone()];
         let track = match (&meta.track_file, track) {
             (Some(name), Some(points)) => {
                 let path = self.dir.join(name);
                 validate_track(&path, points)?;
-                check_track_fits(
-                    &meta.id,
-                    &path,
-                    points,
-                    &self.dir.join(&meta.file),
-                    duration,
-                )?;
+                let times: Vec<f64> = points.iter().map(|p| p.time_s).collect();
+                check_fits(&meta.id, "track_file", &path, &times, &wav_path, duration)?;
                 let text = format_track(points);
                 // validate exactly what will be read back
                 parse_track(&path, &text)?;
-                let key = self.check_free(&meta.id, "track_file", name)?;
-                if key == wav_key {
-                    return Err(meta_err(
-                        &meta.id,
-                        "track_file",
-                        format!("`{name}` is also the recording's WAV"),
-                    ));
-                }
+                let key = self.check_own(&meta.id, "track_file", name, &own)?;
+                own.push(key.clone());
+                Some((key, text))
+            }
+            _ => None,
+        };
+        let joints = match (&meta.joints_file, joints) {
+            (Some(name), Some(j)) => {
+                let path = self.dir.join(name);
+                check_fits(
+                    &meta.id,
+                    "joints_file",
+                    &path,
+                    j.times_s(),
+                    &wav_path,
+                    duration,
+                )?;
+                let text = j.to_csv();
+                parse_joints(&path, &text)?;
+                let key = self.check_own(&meta.id, "joints_file", name, &own)?;
                 Some((key, text))
             }
             _ => None,
         };
         // everything is checked: from here on the folder is written to
         let wav = self.claim(wav_key)?;
-        let track = match track {
-            Some((key, text)) => Some((self.claim(key)?, text)),
-            None => None,
-        };
+        let mut texts = Vec::with_capacity(2);
+        for (key, text) in track.into_iter().chain(joints) {
+            texts.push((self.claim(key)?, text));
+        }
         // synced at `finish`'s latest: one flush at the end of the file, no
         // intermediate header patches
         let cfg = WavSinkConfig {
@@ -962,12 +1044,32 @@ impl DatasetWriter {
         let mut sink = WavSink::with_config(&wav, meta.sample_rate, &cfg)?;
         sink.write_samples(samples)?;
         sink.finish()?;
-        if let Some((path, text)) = track {
+        for (path, text) in texts {
             write_atomic(&path, text.as_bytes())?;
         }
         self.ids.insert(meta.id.clone());
         self.manifest.recordings.push(meta);
         Ok(())
+    }
+
+    /// [`check_free`](Self::check_free) for one more file of a recording, which may
+    /// not also be one of the recording's files already named (`own`).
+    fn check_own(
+        &self,
+        id: &str,
+        field: &'static str,
+        rel: &str,
+        own: &[PathBuf],
+    ) -> Result<PathBuf> {
+        let key = self.check_free(id, field, rel)?;
+        if own.contains(&key) {
+            return Err(meta_err(
+                id,
+                field,
+                format!("`{rel}` is also another file of the recording"),
+            ));
+        }
+        Ok(key)
     }
 
     /// Writes an extra file into the dataset folder (the simulator's

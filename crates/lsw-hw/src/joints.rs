@@ -118,6 +118,16 @@ impl JointReplay {
         })
     }
 
+    /// A replay of rows already validated (by [`JointTrack`](crate::JointTrack)).
+    pub(crate) fn from_parts(times: Vec<Duration>, positions: Vec<f64>, joints: usize) -> Self {
+        JointReplay {
+            times,
+            positions,
+            joints,
+            next: 0,
+        }
+    }
+
     /// Rows not yet read.
     pub fn remaining(&self) -> usize {
         self.times.len() - self.next

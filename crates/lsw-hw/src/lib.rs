@@ -15,7 +15,9 @@
 //! - Generators ([`Generator`]): [`ToneSource`], [`ChirpSource`].
 //! - Drivers: [`record`], [`play`], [`StopLatch`].
 //! - Datasets ([`Dataset`], [`DatasetWriter`]): a folder with `manifest.json` and mono WAVs, validated
-//!   in full when opened and written so that an interrupted write never opens.
+//!   in full when opened and written so that an interrupted write never opens; per
+//!   recording, optional obstacle tracks ([`TrackPoint`]) and joint-state tracks
+//!   ([`JointTrack`], replayed as a [`JointStateSource`] by [`JointTrack::replay`]).
 //!
 //! Samples are `f32` in `[-1, 1)` (converter full scale), rates in Hz, times as
 //! [`std::time::Duration`] from the start of the stream.
@@ -38,6 +40,7 @@ mod dataset;
 mod driver;
 mod error;
 mod generator;
+mod joint_track;
 mod joints;
 #[cfg(feature = "live-audio")]
 pub mod live;
@@ -56,11 +59,12 @@ pub use error::{Error, ErrorType, HwError, Result};
 pub use generator::{
     ChirpConfig, ChirpSource, Generator, SweepEnd, SweepLaw, ToneConfig, ToneSource,
 };
+pub use joint_track::{read_joints, JointTrack, JOINTS_TIME_FIELD, MAX_JOINTS, MAX_JOINTS_BYTES};
 pub use joints::{JointReplay, StaticJoints};
 pub use memory::{Fault, MemoryExciter, MemoryRecorder, MemorySink};
 pub use stop::{LineStopSink, StopEvent, StopFlag, StopLatch, StopLog};
 pub use traits::{
-    BlockInfo, BlockSink, Exciter, GapPolicy, JointStateSource, Recorder, StopKind, StopReason,
-    StopSink,
+    BlockInfo, BlockSink, Exciter, GapPolicy, JointStateSource, Recorder, SelfModel, StopKind,
+    StopReason, StopSink,
 };
 pub use wav_stream::{Durability, WavExciter, WavRecorder, WavSink, WavSinkConfig};

@@ -280,3 +280,22 @@ impl<T: JointStateSource + ?Sized> JointStateSource for &mut T {
         T::read_joints(self, out)
     }
 }
+
+/// The robot's own geometry as the sensorised link sees it: how close the arm's
+/// other links (its wrist and hand, say) come to the link's surface at a joint
+/// configuration. A robot stack has this in its collision model (the distance
+/// queries of its URDF's collision bodies); the simulator implements it for its arm
+/// (`lsw_sim::arm::SelfGeometry`).
+///
+/// It is how a consumer tells the arm's own links, which form the same standing wave
+/// as an obstacle, from obstacles (self-detection): see
+/// [`JointTrack::clearances`](crate::JointTrack::clearances).
+pub trait SelfModel: Send + Sync {
+    /// How many joint positions [`clearance_m`](SelfModel::clearance_m) takes.
+    fn joint_count(&self) -> usize;
+
+    /// The surface-to-surface distance, m (`>= 0`), from the sensorised link to the
+    /// arm's own nearest other link at joint positions `q` (`q.len() ==
+    /// joint_count()`; rad, or m for a prismatic joint).
+    fn clearance_m(&self, q: &[f64]) -> f64;
+}

@@ -42,6 +42,11 @@ pub const MAX_KERNEL: usize = 1024;
 /// Most accepted weights of a network (400 MB of f32): bounds what a config from a
 /// file may make the model allocate before its checkpoint is read.
 pub const MAX_PARAMETERS: u64 = 100_000_000;
+/// The length over which [`Feature::OwnProximity`] falls by `e`, m: the own link's
+/// standing wave matters within a few centimetres.
+pub const OWN_DECAY_M: f64 = 0.03;
+/// The speed of sound of [`Feature::OwnFringeCos`]'s wavenumber, m/s (air at 20 C).
+pub const SPEED_OF_SOUND_M_S: f64 = 343.0;
 /// Positive windows per batch.
 pub const PAPER_POSITIVES_PER_BATCH: usize = 16;
 /// Negative windows per batch.
@@ -74,6 +79,22 @@ pub enum Feature {
     AnalyticReal,
     /// The imaginary part, `Im z[n]`, normalised as [`Feature::AnalyticReal`].
     AnalyticImag,
+    /// Not in the paper, and not from the sound: how near the arm's own nearest link
+    /// is, `w(d) = exp(-d / OWN_DECAY_M)` of its clearance `d` (m) from the
+    /// sensorised link, which the robot knows from its joint state and its geometry
+    /// (see [`crate::FeatureSeries::from_analytic_and_own`]). Block-averaged over the
+    /// whole context as the context channels are, and not normalised (its level is
+    /// the information). Needs `context % window == 0`.
+    OwnProximity,
+    /// Not in the paper: `w(d) cos(2 k d)` with `k = 2 pi carrier_hz /
+    /// SPEED_OF_SOUND_M_S`, the in-phase shape of the standing wave that the own link
+    /// forms at clearance `d` (an obstacle at `d` forms the same), so that the network
+    /// can tell the own link's fringes from an obstacle's. Block-averaged and not
+    /// normalised, as [`Feature::OwnProximity`].
+    OwnFringeCos,
+    /// Not in the paper: `w(d) sin(2 k d)`, the quadrature partner of
+    /// [`Feature::OwnFringeCos`].
+    OwnFringeSin,
 }
 
 /// Which raw signal a [`Feature`] is computed from.
@@ -87,6 +108,12 @@ pub enum RawSignal {
     Real,
     /// `Im z`.
     Imag,
+    /// `w(d)` of the own-link clearance (see [`Feature::OwnProximity`]).
+    OwnProximity,
+    /// `w(d) cos(2 k d)`.
+    OwnCos,
+    /// `w(d) sin(2 k d)`.
+    OwnSin,
 }
 
 impl Feature {
@@ -103,7 +130,18 @@ impl Feature {
             Self::PhaseDeviation | Self::ContextPhase => RawSignal::Phase,
             Self::AnalyticReal => RawSignal::Real,
             Self::AnalyticImag => RawSignal::Imag,
+            Self::OwnProximity => RawSignal::OwnProximity,
+            Self::OwnFringeCos => RawSignal::OwnCos,
+            Self::OwnFringeSin => RawSignal::OwnSin,
         }
+    }
+
+    /// True for the channels made from the own-link clearance rather than the sound.
+    pub fn is_own(self) -> bool {
+        matches!(
+            self,
+            Self::OwnProximity | Self::OwnFringeCos | Self::OwnFringeSin
+        )
     }
 
     /// True for the parts of `z` itself (always z-scored).
@@ -270,6 +308,18 @@ impl CnnConfig {
         self.features.len()
     }
 
+    /// True when an input channel is made from the own-link clearance
+    /// ([`Feature::is_own`]): the network then needs it beside the sound.
+    pub fn needs_own(&self) -> bool {
+        self.features.iter().any(|f| f.is_own())
+    }
+
+    /// The wavenumber of the own-link fringe channels, `2 pi carrier_hz /
+    /// SPEED_OF_SOUND_M_S`, rad/m.
+    pub fn own_wavenumber(&self) -> f64 {
+        std::f64::consts::TAU * self.carrier_hz / SPEED_OF_SOUND_M_S
+    }
+
     /// Output length of every convolution, first to last:
     /// `L_out = (L_in + 2 padding - kernel) / stride + 1` (integer division).
     ///
@@ -354,13 +404,14 @@ impl CnnConfig {
                 format!("must be >= window ({})", self.window),
             ));
         }
-        if self.features.iter().any(|f| f.is_context()) && !self.context.is_multiple_of(self.window)
+        if self.features.iter().any(|f| f.is_context() || f.is_own())
+            && !self.context.is_multiple_of(self.window)
         {
             return Err(NnError::invalid(
                 "context",
                 self.context as f64,
                 format!(
-                    "context channels need context to be a multiple of window ({})",
+                    "context and own-link channels need context to be a multiple of window ({})",
                     self.window
                 ),
             ));

@@ -2,7 +2,7 @@
 use lsw_dsp::analytic::PhaseUnwrapper;
 use lsw_dsp::Complex32;
 
-use crate::config::{CnnConfig, Feature, Normalisation, RawSignal};
+use crate::config::{CnnConfig, Feature, Normalisation, RawSignal, OWN_DECAY_M};
 use crate::error::{check_len, NnError, Result};
 
 /// The carrier-removed phase unwrapper for `cfg` (reference `carrier_hz`).
@@ -98,6 +98,57 @@ pub(crate) fn context_channel(older: &[f64], newer: &[f64], eps: f64, out: &mut 
     }
 }
 
+/// The raw sample of an own-link channel at clearance `d_m` (m); `k` is
+/// [`CnnConfig::own_wavenumber`]. 0 for the sound's channels.
+#[inline]
+pub(crate) fn own_raw(raw: RawSignal, k: f64, d_m: f64) -> f64 {
+    let w = (-d_m / OWN_DECAY_M).exp();
+    match raw {
+        RawSignal::OwnProximity => w,
+        RawSignal::OwnCos => w * (2.0 * k * d_m).cos(),
+        RawSignal::OwnSin => w * (2.0 * k * d_m).sin(),
+        _ => 0.0,
+    }
+}
+
+/// Checks an own-link clearance series: as long as the sound, finite, `>= 0`.
+pub(crate) fn check_own(own: &[f64], len: usize) -> Result<()> {
+    check_len("own-link clearance", len, own.len())?;
+    match own.iter().position(|d| !(d.is_finite() && *d >= 0.0)) {
+        None => Ok(()),
+        Some(index) => Err(NnError::NonFinite {
+            name: "own-link clearance (finite, >= 0 m)",
+            index,
+            value: own[index],
+        }),
+    }
+}
+
+/// The error of a network that needs the own-link clearance and was not given it.
+pub(crate) fn needs_own_error() -> NnError {
+    NnError::InvalidData {
+        reason: "the network's inputs include own-link channels (own_proximity, \
+                 own_fringe_cos, own_fringe_sin): it needs the arm's own-link clearance \
+                 beside the sound"
+            .into(),
+    }
+}
+
+/// Block-average the context `older ++ newer` into `out.len()` values, unscaled (the
+/// own-link channels: their level is the information).
+fn block_means(older: &[f64], newer: &[f64], out: &mut [f32]) {
+    let w = out.len();
+    let block = ((older.len() + newer.len()) / w.max(1)).max(1);
+    let mut it = older.iter().chain(newer);
+    for o in out.iter_mut() {
+        let mut acc = 0.0;
+        for _ in 0..block {
+            acc += it.next().copied().unwrap_or(0.0);
+        }
+        *o = (acc / block as f64) as f32;
+    }
+}
+
 /// Normalise one channel (`feature`) of the window whose context is `older ++ newer`
 /// into `out` (`window` values), as `cfg.normalisation` says.
 pub(crate) fn normalise(
@@ -107,6 +158,10 @@ pub(crate) fn normalise(
     newer: &[f64],
     out: &mut [f32],
 ) {
+    if feature.is_own() {
+        block_means(older, newer, out);
+        return;
+    }
     if feature.is_analytic_part() {
         // the parts of z: always z-scored (their context std is the carrier's RMS)
         normalise_channel(older, newer, cfg.norm_eps, out);
@@ -274,10 +329,35 @@ impl FeatureSeries {
     /// (carrier included, as the front end gives it).
     ///
     /// # Errors
-    /// Non-finite input or an invalid config.
+    /// Non-finite input, an invalid config, or a config with own-link channels (use
+    /// [`FeatureSeries::from_analytic_and_own`]).
     pub fn from_analytic(cfg: &CnnConfig, z: &[Complex32]) -> Result<Self> {
+        if cfg.needs_own() {
+            return Err(needs_own_error());
+        }
+        Self::build(cfg, z, &[])
+    }
+
+    /// As [`FeatureSeries::from_analytic`], with the arm's own-link clearance beside
+    /// the sound: `own[n]` is the clearance (m, `>= 0`) between the sensorised link
+    /// and the arm's own nearest other link at the time of `z[n]`, from the robot's
+    /// joint state and geometry (`lsw_hw::SelfModel`). The own-link channels
+    /// ([`Feature::OwnProximity`], [`Feature::OwnFringeCos`],
+    /// [`Feature::OwnFringeSin`]) are made from it; a config without them ignores it.
+    ///
+    /// # Errors
+    /// As [`FeatureSeries::from_analytic`]; a length error unless `own.len() ==
+    /// z.len()`; [`NnError::NonFinite`] for a clearance that is negative or not
+    /// finite.
+    pub fn from_analytic_and_own(cfg: &CnnConfig, z: &[Complex32], own: &[f64]) -> Result<Self> {
+        check_own(own, z.len())?;
+        Self::build(cfg, z, own)
+    }
+
+    fn build(cfg: &CnnConfig, z: &[Complex32], own: &[f64]) -> Result<Self> {
         cfg.validate()?;
         check_finite_z("z", z)?;
+        let k = cfg.own_wavenumber();
         let wants = |r: RawSignal| cfg.features.iter().any(|f| f.raw() == r);
         let mut psi = Vec::new();
         if wants(RawSignal::Phase) {
@@ -301,6 +381,7 @@ impl FeatureSeries {
                 RawSignal::Phase => psi.clone(),
                 RawSignal::Real => z.iter().map(|c| f64::from(c.re)).collect(),
                 RawSignal::Imag => z.iter().map(|c| f64::from(c.im)).collect(),
+                r => own.iter().map(|&d| own_raw(r, k, d)).collect(),
             })
             .collect();
         Ok(Self {
@@ -629,5 +710,63 @@ mod tests {
             FeatureSeries::from_analytic(&cfg, &z),
             Err(NnError::NonFinite { index: 1, .. })
         ));
+    }
+
+    #[test]
+    fn own_link_channels_are_block_means_of_the_closed_form() {
+        // clearance ramping from 2 to 8 cm over 64 samples; context 32, window 8:
+        // block j of the window ending at e averages samples e - 32 + 4 j .. + 4
+        let cfg = CnnConfig {
+            features: vec![
+                Feature::Envelope,
+                Feature::OwnProximity,
+                Feature::OwnFringeCos,
+                Feature::OwnFringeSin,
+            ],
+            ..tiny()
+        };
+        let n = 64;
+        let z = vec![Complex32::new(1.0, 0.0); n];
+        let d: Vec<f64> = (0..n).map(|i| 0.02 + 0.06 * i as f64 / 63.0).collect();
+        assert!(matches!(
+            FeatureSeries::from_analytic(&cfg, &z),
+            Err(NnError::InvalidData { .. })
+        ));
+        let s = FeatureSeries::from_analytic_and_own(&cfg, &z, &d).unwrap();
+        let k = std::f64::consts::TAU * cfg.carrier_hz / 343.0;
+        let closed = [
+            |d: f64, _k: f64| (-d / 0.03).exp(),
+            |d: f64, k: f64| (-d / 0.03).exp() * (2.0 * k * d).cos(),
+            |d: f64, k: f64| (-d / 0.03).exp() * (2.0 * k * d).sin(),
+        ];
+        let mut out = vec![0.0f32; 4 * 8];
+        for e in [32, 48, 64] {
+            s.write_window(&cfg, e, &mut out).unwrap();
+            for (c, f) in closed.iter().enumerate() {
+                for j in 0..8 {
+                    let lo = e - 32 + 4 * j;
+                    let want = (lo..lo + 4).map(|i| f(d[i], k)).sum::<f64>() / 4.0;
+                    let got = f64::from(out[(c + 1) * 8 + j]);
+                    assert!((got - want).abs() < 1e-6, "e {e} channel {c} block {j}");
+                }
+            }
+        }
+        // a clearance of another length, negative or not finite is refused
+        assert!(FeatureSeries::from_analytic_and_own(&cfg, &z, &d[..63]).is_err());
+        for bad in [-0.001, f64::NAN, f64::INFINITY] {
+            let mut b = d.clone();
+            b[5] = bad;
+            assert!(matches!(
+                FeatureSeries::from_analytic_and_own(&cfg, &z, &b),
+                Err(NnError::NonFinite { index: 5, .. })
+            ));
+        }
+        // own-link channels need context % window == 0
+        let odd = CnnConfig {
+            context: 30,
+            ..cfg.clone()
+        };
+        assert!(odd.validate().is_err());
+        assert!(cfg.needs_own() && !tiny().needs_own());
     }
 }

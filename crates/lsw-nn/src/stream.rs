@@ -21,7 +21,9 @@ use lsw_dsp::Complex32;
 use crate::engine::{
     Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Precision, Workspace,
 };
-use crate::features::{check_finite_z, magnitude, normalise, unwrapper};
+use crate::features::{
+    check_finite_z, check_own, magnitude, needs_own_error, normalise, own_raw, unwrapper,
+};
 use crate::weights::CnnWeights;
 
 /// Windows staged before a forward pass.
@@ -165,9 +167,38 @@ impl StreamScorer {
     ///
     /// # Errors
     /// Non-finite samples (nothing is consumed then), `probs` shorter than the number of
-    /// finished windows (see [`StreamScorer::max_outputs`]).
+    /// finished windows (see [`StreamScorer::max_outputs`]), a network with own-link
+    /// channels (use [`StreamScorer::process_with_own`]).
     pub fn process(&mut self, z: &[Complex32], probs: &mut [f32]) -> Result<usize> {
+        if self.config.needs_own() {
+            return Err(needs_own_error());
+        }
+        self.push(z, &[], probs)
+    }
+
+    /// As [`StreamScorer::process`], with the arm's own-link clearance beside the
+    /// sound: `own[i]` (m, `>= 0`) at the time of `z[i]` (see
+    /// [`FeatureSeries::from_analytic_and_own`](crate::FeatureSeries::from_analytic_and_own)).
+    /// A network without own-link channels ignores it.
+    ///
+    /// # Errors
+    /// As [`StreamScorer::process`]; a length error unless `own.len() == z.len()`;
+    /// [`NnError::NonFinite`] for a negative or non-finite clearance (nothing is
+    /// consumed then).
+    pub fn process_with_own(
+        &mut self,
+        z: &[Complex32],
+        own: &[f64],
+        probs: &mut [f32],
+    ) -> Result<usize> {
+        check_own(own, z.len())?;
+        self.push(z, own, probs)
+    }
+
+    /// [`StreamScorer::process`]'s work; `own` is empty or as long as `z`.
+    fn push(&mut self, z: &[Complex32], own: &[f64], probs: &mut [f32]) -> Result<usize> {
         check_finite_z("z", z)?;
+        let k_own = self.config.own_wavenumber();
         let (window, context) = (self.config.window as u64, self.config.context as u64);
         // Windows this block finishes: ends e (count of samples) with e >= C, (e - C) % W == 0.
         let finished = |seen: u64| {
@@ -186,7 +217,7 @@ impl StreamScorer {
             });
         }
         let mut written = 0;
-        for chunk in z.chunks(PSI_CHUNK) {
+        for (ci, chunk) in z.chunks(PSI_CHUNK).enumerate() {
             let psi = &mut self.psi[..chunk.len()];
             self.unwrapper
                 .process(chunk, psi)
@@ -196,6 +227,7 @@ impl StreamScorer {
             for (k, &c) in chunk.iter().enumerate() {
                 let a = magnitude(c);
                 let p = self.psi[k];
+                let d = own.get(ci * PSI_CHUNK + k).copied().unwrap_or(0.0);
                 let cfg = &self.config;
                 for (ring, f) in self.rings.iter_mut().zip(&cfg.features) {
                     ring[self.pos] = match f.raw() {
@@ -203,6 +235,7 @@ impl StreamScorer {
                         RawSignal::Phase => p,
                         RawSignal::Real => f64::from(c.re),
                         RawSignal::Imag => f64::from(c.im),
+                        r => own_raw(r, k_own, d),
                     };
                 }
                 self.pos = (self.pos + 1) % context as usize;

@@ -311,6 +311,18 @@ fn streaming_equals_batch_scoring_for_any_block_split() {
     // the other reading of the paper's input: the analytic signal's own parts
     check_stream_vs_batch(&CnnConfig {
         features: vec![lsw_nn::Feature::AnalyticReal, lsw_nn::Feature::AnalyticImag],
+        ..cfg.clone()
+    });
+    // the sound with the own-link clearance beside it
+    check_stream_vs_batch(&CnnConfig {
+        features: vec![
+            lsw_nn::Feature::Envelope,
+            lsw_nn::Feature::ContextPhase,
+            lsw_nn::Feature::OwnProximity,
+            lsw_nn::Feature::OwnFringeCos,
+            lsw_nn::Feature::OwnFringeSin,
+        ],
+        normalisation: lsw_nn::Normalisation::CarrierRelative,
         ..cfg
     });
 }
@@ -330,9 +342,25 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         })
         .collect();
     let z = common::polar(&env, &phase);
-    let series = FeatureSeries::from_analytic(&cfg, &z).unwrap();
+    // an own link swinging between 2 and 6 cm
+    let own: Vec<f64> = (0..n)
+        .map(|i| 0.04 + 0.02 * (i as f64 * 0.004).sin())
+        .collect();
+    let series = if cfg.needs_own() {
+        assert!(FeatureSeries::from_analytic(&cfg, &z).is_err());
+        FeatureSeries::from_analytic_and_own(&cfg, &z, &own).unwrap()
+    } else {
+        FeatureSeries::from_analytic(&cfg, &z).unwrap()
+    };
     let ends = series.window_ends(&cfg, cfg.window);
     let want = m.score_series(&series, &ends, 7).unwrap();
+    let push = |s: &mut StreamScorer, lo: usize, hi: usize, out: &mut [f32]| {
+        if cfg.needs_own() {
+            s.process_with_own(&z[lo..hi], &own[lo..hi], out)
+        } else {
+            s.process(&z[lo..hi], out)
+        }
+    };
     for max_batch in [1, 3, 32] {
         let mut s = StreamScorer::with_max_batch(&m.weights().unwrap(), max_batch).unwrap();
         let mut got = Vec::new();
@@ -340,7 +368,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         while i < n {
             let len = rng.random_range(1..200).min(n - i);
             let mut out = vec![0.0; s.max_outputs(len)];
-            let k = s.process(&z[i..i + len], &mut out).unwrap();
+            let k = push(&mut s, i, i + len, &mut out).unwrap();
             got.extend_from_slice(&out[..k]);
             i += len;
         }
@@ -351,7 +379,7 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
         // reset: the same stream again gives the same answer
         s.reset();
         let mut out = vec![0.0; s.max_outputs(n)];
-        let k = s.process(&z, &mut out).unwrap();
+        let k = push(&mut s, 0, n, &mut out).unwrap();
         assert_eq!(k, want.len());
         assert!(out[..k]
             .iter()
@@ -360,9 +388,22 @@ fn check_stream_vs_batch(cfg: &CnnConfig) {
     }
     let mut s = StreamScorer::new(&m.weights().unwrap()).unwrap();
     let mut small = [0.0f32; 0];
-    assert!(s.process(&z[..200], &mut small).is_err());
+    assert!(push(&mut s, 0, 200, &mut small).is_err());
     let nan = [lsw_dsp::Complex32::new(f32::NAN, 0.0)];
-    assert!(s.process(&nan, &mut [0.0; 4]).is_err());
+    assert!(s.process_with_own(&nan, &[0.05], &mut [0.0; 4]).is_err());
+    if cfg.needs_own() {
+        // without its clearance, or with a bad one, nothing is consumed
+        assert!(s.process(&z[..200], &mut [0.0; 16]).is_err());
+        assert!(s
+            .process_with_own(&z[..200], &own[..199], &mut [0.0; 16])
+            .is_err());
+        let mut bad = own[..200].to_vec();
+        bad[7] = -0.01;
+        assert!(s.process_with_own(&z[..200], &bad, &mut [0.0; 16]).is_err());
+        bad[7] = f64::NAN;
+        assert!(s.process_with_own(&z[..200], &bad, &mut [0.0; 16]).is_err());
+        assert_eq!(s.samples_seen(), 0);
+    }
 }
 
 /// Records every progress report.

@@ -58,6 +58,10 @@
 //! - [`spawn_capture`]: a capture thread and wait-free ring between a device and the
 //!   pipeline (overruns counted, stalls noticed); [`inject`]: fault injection for tests.
 //! - [`offline`]: whole recordings through the same pipeline (scores, events).
+//! - [`own`]: the arm's own-link clearance as the pipeline's second input
+//!   ([`Pipeline::with_own`]), for a model with own-link channels against
+//!   self-detection: [`OwnTrack`] from a recorded joint track, [`LiveOwn`] from a live
+//!   joint source, each through the robot's [`SelfModel`](lsw_hw::SelfModel).
 #![deny(missing_docs)]
 
 mod capture;
@@ -67,6 +71,7 @@ mod heartbeat;
 pub mod inject;
 mod model;
 pub mod offline;
+pub mod own;
 mod pipeline;
 mod sink;
 mod watchdog;
@@ -89,6 +94,7 @@ pub use model::{
     DetectorInfo, Model, ThresholdSource, DETECTOR_FILE, DETECTOR_FORMAT_VERSION, INT8_FILE,
     MAX_CALIBRATION_WINDOWS, REPORT_FILE, WATCHDOG_FILE,
 };
+pub use own::{LiveOwn, OwnClearance, OwnTrack};
 pub use pipeline::{
     Pipeline, PipelineConfig, PipelineStats, Step, DEFAULT_BLOCK_LEN, MAX_BATCH, MAX_BLOCK_LEN,
 };

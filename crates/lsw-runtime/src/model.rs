@@ -333,6 +333,13 @@ impl Model {
             ));
         }
         let cfg = self.config();
+        if cfg.needs_own() {
+            return Err(RuntimeError::model(
+                "",
+                "int8 calibration of a model with own-link channels is not supported yet: \
+                 it would need each recording's own-link clearance",
+            ));
+        }
         let wl = cfg.in_channels() * cfg.window;
         let mut windows: Vec<f32> = Vec::new();
         let mut n = 0usize;

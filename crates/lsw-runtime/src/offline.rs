@@ -12,6 +12,7 @@ use lsw_hw::{MemoryRecorder, Recorder, WavRecorder};
 use crate::error::{Result, RuntimeError};
 use crate::event::{DecisionInfo, Event, Output, WindowScore};
 use crate::model::Model;
+use crate::own::OwnClearance;
 use crate::pipeline::{Pipeline, PipelineConfig, PipelineStats};
 use crate::sink::NullSink;
 
@@ -69,9 +70,36 @@ pub fn run_recorder_with_progress<R: Recorder>(
     config: &PipelineConfig,
     progress: &mut dyn FnMut(u64),
 ) -> Result<RecordingRun> {
+    run_recorder_own(recorder, model, config, None, progress)
+}
+
+/// As [`run_recorder`], with the arm's own-link clearance as the pipeline's second
+/// input ([`Pipeline::with_own`]), for a model with own-link channels.
+///
+/// # Errors
+/// As [`run_recorder`].
+pub fn run_recorder_with_own<R: Recorder>(
+    recorder: R,
+    model: &Model,
+    config: &PipelineConfig,
+    own: Box<dyn OwnClearance>,
+) -> Result<RecordingRun> {
+    run_recorder_own(recorder, model, config, Some(own), &mut |_| {})
+}
+
+fn run_recorder_own<R: Recorder>(
+    recorder: R,
+    model: &Model,
+    config: &PipelineConfig,
+    own: Option<Box<dyn OwnClearance>>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<RecordingRun> {
     // files run at the machine's pace: no wall-clock checks, so results are repeatable
     let config = config.clone().for_files(model);
-    let mut p = Pipeline::new(recorder, model, &config, NullSink)?;
+    let mut p = match own {
+        Some(own) => Pipeline::with_own(recorder, model, &config, NullSink, own)?,
+        None => Pipeline::new(recorder, model, &config, NullSink)?,
+    };
     let (mut windows, mut decisions, mut events) = (Vec::new(), Vec::new(), Vec::new());
     let mut collect = |o: Output<'_>| match o {
         Output::Window(w) => windows.push(*w),
@@ -102,16 +130,36 @@ pub fn run_samples(
     model: &Model,
     config: &PipelineConfig,
 ) -> Result<RecordingRun> {
+    let rec = memory(samples, sample_rate, config)?;
+    run_recorder(rec, model, config)
+}
+
+/// As [`run_samples`], with the arm's own-link clearance as the pipeline's second
+/// input (see [`run_recorder_with_own`]).
+///
+/// # Errors
+/// As [`run_samples`].
+pub fn run_samples_with_own(
+    samples: Vec<f32>,
+    sample_rate: u32,
+    model: &Model,
+    config: &PipelineConfig,
+    own: Box<dyn OwnClearance>,
+) -> Result<RecordingRun> {
+    let rec = memory(samples, sample_rate, config)?;
+    run_recorder_with_own(rec, model, config, own)
+}
+
+fn memory(samples: Vec<f32>, sample_rate: u32, config: &PipelineConfig) -> Result<MemoryRecorder> {
     if samples.is_empty() {
         return Err(RuntimeError::Empty("no samples to process".into()));
     }
-    let rec = MemoryRecorder::new(samples, sample_rate, config.block_len).map_err(|e| {
+    MemoryRecorder::new(samples, sample_rate, config.block_len).map_err(|e| {
         RuntimeError::Recorder {
             kind: lsw_hw::Error::kind(&e),
             message: e.to_string(),
         }
-    })?;
-    run_recorder(rec, model, config)
+    })
 }
 
 /// Runs a mono WAV file, streamed block by block (see [`run_recorder`]).

@@ -60,6 +60,8 @@ use lsw_dsp::Complex32;
 use lsw_hw::{BlockInfo, Error as _, Recorder, StopSink};
 use lsw_nn::engine::Precision;
 use lsw_nn::StreamScorer;
+
+use crate::own::OwnClearance;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, RuntimeError};
@@ -207,6 +209,10 @@ pub struct Pipeline<R, S> {
     sink: S,
     front: FrontEnd,
     scorer: StreamScorer,
+    /// The own-link clearance, for a model with own-link channels, and its block
+    /// buffer.
+    own: Option<Box<dyn OwnClearance>>,
+    own_buf: Vec<f64>,
     detector: MeanDetector,
     watchdog: Watchdog,
     clock: Box<dyn Clock>,
@@ -252,6 +258,40 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     /// [`RuntimeError::InvalidParameter`] for a bad config, the front end's, scorer's or
     /// detector's construction errors.
     pub fn new(recorder: R, model: &Model, config: &PipelineConfig, sink: S) -> Result<Self> {
+        if model.config().needs_own() {
+            return Err(RuntimeError::model(
+                "",
+                "the model's inputs include own-link channels: it needs the arm's own-link \
+                 clearance beside the sound (Pipeline::with_own)",
+            ));
+        }
+        Self::build(recorder, model, config, sink, None)
+    }
+
+    /// As [`Pipeline::new`], with the arm's own-link clearance as a second input (see
+    /// [`crate::own`]): for a model whose inputs include own-link channels; a model
+    /// without them ignores it. A failing `own` stops the robot with a processing
+    /// fault, as a failing front end does.
+    ///
+    /// # Errors
+    /// As [`Pipeline::new`].
+    pub fn with_own(
+        recorder: R,
+        model: &Model,
+        config: &PipelineConfig,
+        sink: S,
+        own: Box<dyn OwnClearance>,
+    ) -> Result<Self> {
+        Self::build(recorder, model, config, sink, Some(own))
+    }
+
+    fn build(
+        recorder: R,
+        model: &Model,
+        config: &PipelineConfig,
+        sink: S,
+        own: Option<Box<dyn OwnClearance>>,
+    ) -> Result<Self> {
         config.validate()?;
         let sample_rate = recorder.sample_rate();
         model.check_signal(f64::from(sample_rate), None)?;
@@ -291,6 +331,12 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
             origin,
             front,
             scorer,
+            own_buf: if own.is_some() {
+                vec![0.0; config.block_len]
+            } else {
+                Vec::new()
+            },
+            own,
             detector,
             watchdog,
             clock: Box::new(MonotonicClock::new()),
@@ -560,7 +606,29 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
 
     /// The scorer over `self.z[i..i + n]`, and the windows it finishes.
     fn score(&mut self, i: usize, n: usize, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
-        let m = match self.scorer.process(&self.z[i..i + n], &mut self.probs) {
+        let scored = match &mut self.own {
+            Some(own) => {
+                // analytic sample g is input sample origin + g
+                let first =
+                    self.origin + i64::try_from(self.scorer.samples_seen()).unwrap_or(i64::MAX);
+                let buf = &mut self.own_buf[..n];
+                match own.fill(first, self.sample_rate, buf) {
+                    Ok(()) => self
+                        .scorer
+                        .process_with_own(&self.z[i..i + n], buf, &mut self.probs),
+                    Err(reason) => {
+                        let err = RuntimeError::invalid(
+                            "own",
+                            first as f64,
+                            format!("own-link clearance: {reason}"),
+                        );
+                        return Err(self.fatal(Fault::Processing, err, out));
+                    }
+                }
+            }
+            None => self.scorer.process(&self.z[i..i + n], &mut self.probs),
+        };
+        let m = match scored {
             Ok(m) => m,
             Err(e) => return Err(self.fatal(Fault::Processing, e.into(), out)),
         };

@@ -12,6 +12,10 @@ use serde::{Deserialize, Serialize};
 use crate::config::{ArmConfig, LinkConfig, JOINTS};
 use crate::error::{Result, SimError};
 
+/// The joints' names in a dataset's joint-state files (`j1` is the base, `j7` the
+/// hand's rotation; `q[i]` is joint `i + 1`).
+pub const JOINT_NAMES: [&str; JOINTS] = ["j1", "j2", "j3", "j4", "j5", "j6", "j7"];
+
 /// A joint configuration, rad.
 pub type Pose = [f64; JOINTS];
 
@@ -201,5 +205,46 @@ pub fn self_reflector(link: &LinkConfig, q: &Pose) -> SelfReflector {
         distance_m: surface,
         position_m: x - link.receiver_at_m,
         angle_deg: (roll_deg + side).rem_euclid(360.0),
+    }
+}
+
+/// The simulated arm's self geometry as an [`lsw_hw::SelfModel`]: the clearance of
+/// [`self_reflector`] (wrist and hand against the sensorised forearm) for a link
+/// configuration, for the seven joints of [`JOINT_NAMES`].
+///
+/// ```
+/// use lsw_hw::SelfModel;
+/// use lsw_sim::arm::{SelfGeometry, HOME_POSE};
+/// use lsw_sim::LinkConfig;
+/// let model = SelfGeometry::new(LinkConfig::default());
+/// let d = model.clearance_m(&HOME_POSE);
+/// assert!(d > 0.0);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelfGeometry {
+    link: LinkConfig,
+}
+
+impl SelfGeometry {
+    /// The geometry of `link` (a dataset's `simulation.json` holds the one it was
+    /// simulated with).
+    pub fn new(link: LinkConfig) -> Self {
+        SelfGeometry { link }
+    }
+}
+
+impl lsw_hw::SelfModel for SelfGeometry {
+    fn joint_count(&self) -> usize {
+        JOINTS
+    }
+
+    /// The clearance of [`self_reflector`]; joints missing from a short `q` are taken
+    /// as 0 and extra ones ignored (the trait's callers pass `joint_count()` values).
+    fn clearance_m(&self, q: &[f64]) -> f64 {
+        let mut pose = [0.0; JOINTS];
+        for (p, x) in pose.iter_mut().zip(q) {
+            *p = *x;
+        }
+        self_reflector(&self.link, &pose).distance_m
     }
 }

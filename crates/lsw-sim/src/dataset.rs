@@ -1,14 +1,16 @@
 //! Writing simulated datasets in the `lsw-hw` dataset format (`manifest.json`, one mono
 //! WAV per recording, one `time_s,distance_m` track CSV per recording with an
-//! obstacle), plus `simulation.json` with everything needed to regenerate it.
+//! obstacle, one `time_s,j1,...,j7` joint-state CSV per recording on the arm), plus
+//! `simulation.json` with everything needed to regenerate it.
 
 use std::path::Path;
 
 use lsw_hw::Dataset;
-use lsw_hw::{DatasetWriter, RecordingMeta, TrackPoint};
+use lsw_hw::{DatasetWriter, JointTrack, RecordingMeta, TrackPoint};
 use serde::Serialize;
 
-use crate::config::SimConfig;
+use crate::arm::JOINT_NAMES;
+use crate::config::{SimConfig, JOINTS};
 use crate::error::{Result, SimError};
 use crate::scenario::{scenario_trials, Scenario, ScenarioOptions};
 use crate::sim::Simulator;
@@ -111,6 +113,27 @@ pub fn track_points(rec: &SimRecording) -> Option<Vec<TrackPoint>> {
     (!out.is_empty()).then_some(out)
 }
 
+/// The arm's joint positions over a recording, as its controller would log them: the
+/// plan's pose at every time of the recording's track (the config's track rate, 100
+/// Hz by default), joints named [`JOINT_NAMES`]. `None` for a bench "robot" (the
+/// aluminium pipe, the dummies), which has no joints.
+///
+/// # Errors
+/// [`SimError::Hw`] if the track cannot be one (a hand-edited [`SimRecording`] with
+/// unordered or non-finite times).
+pub fn joint_track(spec: &TrialSpec, rec: &SimRecording) -> Result<Option<JointTrack>> {
+    let t = &rec.track;
+    if !matches!(t.self_distance_m.first(), Some(Some(_))) {
+        return Ok(None);
+    }
+    let mut positions = Vec::with_capacity(t.time_s.len() * JOINTS);
+    for &time in &t.time_s {
+        positions.extend_from_slice(&spec.arm.eval(time).0);
+    }
+    let names = JOINT_NAMES.iter().map(|n| (*n).to_string()).collect();
+    Ok(Some(JointTrack::new(names, t.time_s.clone(), positions)?))
+}
+
 /// Simulates every recording of `specs` into `w`; `progress(done, total)` is called
 /// after each recording.
 fn simulate_into(
@@ -123,7 +146,8 @@ fn simulate_into(
         let rec = sim.simulate_recording(spec)?;
         let meta = recording_meta(sim, spec, &rec);
         let track = track_points(&rec);
-        w.add(meta, &rec.samples, track.as_deref())?;
+        let joints = joint_track(spec, &rec)?;
+        w.add_recording(meta, &rec.samples, track.as_deref(), joints.as_ref())?;
         progress(i + 1, specs.len());
     }
     Ok(())

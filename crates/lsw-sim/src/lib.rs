@@ -50,7 +50,9 @@ mod recorder;
 mod scenario;
 mod sim;
 
-pub use dataset::{recording_meta, track_points, write_dataset, write_specs, SIMULATION_FILE};
+pub use dataset::{
+    joint_track, recording_meta, track_points, write_dataset, write_specs, SIMULATION_FILE,
+};
 pub use recorder::SimRecorder;
 pub use scenario::{
     human_approach, random_pose, scenario_trials, stick_approach, stick_start_m, Scenario,

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
-use lsw_runtime::{offline, Model, PipelineConfig, Precision};
+use lsw_runtime::{Model, PipelineConfig, Precision};
 use serde_json::json;
 
 use crate::data::{self, Rec};
@@ -131,8 +131,7 @@ fn score_all(
                 .with_context(|| format!("recording {}", r.meta.id))?;
             let x = data::load_nonempty(r, "nothing was processed")?;
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
-            let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
-                .with_context(|| format!("recording {}", r.meta.id))?;
+            let run = data::run_recording(r, x, model, &cfg)?;
             Ok(Scored {
                 rec: r.clone(),
                 trial: TrialScores {

@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use lsw_hw::{DatasetWriter, MANIFEST_FILE};
 use lsw_sim::TrialSpec;
-use lsw_sim::{recording_meta, track_points, SIMULATION_FILE};
+use lsw_sim::{joint_track, recording_meta, track_points, SIMULATION_FILE};
 use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, SimRecording, Simulator};
 use serde::Serialize;
 
@@ -222,8 +222,10 @@ pub fn run(args: Args) -> Result<()> {
     simulate_in_order(&sim, &specs, threads, |spec, rec| {
         let meta = recording_meta(&sim, spec, &rec);
         let track = track_points(&rec);
+        let joints =
+            joint_track(spec, &rec).with_context(|| format!("the joint track of `{}`", spec.id))?;
         writer
-            .add(meta, &rec.samples, track.as_deref())
+            .add_recording(meta, &rec.samples, track.as_deref(), joints.as_ref())
             .with_context(|| format!("writing recording `{}`", spec.id))?;
         pb.inc(1);
         Ok(())

@@ -31,7 +31,7 @@ use lsw_nn::{
     split_validation, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence, LrSchedule,
     Normalisation, Preset, TrainConfig, Trainer,
 };
-use lsw_runtime::{offline, DetectorInfo, Model, PipelineConfig, ThresholdSource};
+use lsw_runtime::{DetectorInfo, Model, PipelineConfig, ThresholdSource};
 
 use crate::data::{self, Rec};
 use crate::util;
@@ -80,8 +80,11 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Input channels, comma-separated, of: envelope, phase, context, context_phase,
-    /// real, imag (the parts of the analytic signal itself, always z-scored). The
-    /// default is the configuration that does best on the held-out day.
+    /// real, imag (the parts of the analytic signal itself, always z-scored), and
+    /// own, own_cos, own_sin (not from the sound: the arm's own-link clearance from
+    /// each recording's joint-state track through its dataset's self geometry,
+    /// against self-detection; simulated datasets only so far). The default is the
+    /// configuration that does best on the held-out day.
     #[arg(long, default_value = "envelope,phase,context,context_phase")]
     pub features: String,
     /// Normalisation over the 0.3 s context: `carrier` (carrier-relative, detrended;
@@ -165,8 +168,11 @@ pub fn parse_features(s: &str) -> Result<Vec<Feature>> {
             "context_phase" => Ok(Feature::ContextPhase),
             "real" => Ok(Feature::AnalyticReal),
             "imag" => Ok(Feature::AnalyticImag),
+            "own" => Ok(Feature::OwnProximity),
+            "own_cos" => Ok(Feature::OwnFringeCos),
+            "own_sin" => Ok(Feature::OwnFringeSin),
             other => bail!(
-                "--features: unknown feature {other:?} (envelope, phase, context, context_phase, real, imag)"
+                "--features: unknown feature {other:?} (envelope, phase, context, context_phase, real, imag, own, own_cos, own_sin)"
             ),
         })
         .collect()
@@ -396,6 +402,28 @@ pub(crate) fn analytic(rec: &Rec, fe: &FrontEndConfig) -> Result<(Vec<Complex32>
     Ok((z, x.len()))
 }
 
+/// The feature series of front-end outputs `z` (the first is output `first`), with
+/// the recording's own-link clearance when the network takes it (output `i` is input
+/// sample `i + origin`, at `(i + origin) / fs` s).
+fn features(
+    rec: &Rec,
+    cfg: &CnnConfig,
+    z: &[Complex32],
+    first: usize,
+    fs: f64,
+    origin: i64,
+) -> Result<FeatureSeries> {
+    if !cfg.needs_own() {
+        return Ok(FeatureSeries::from_analytic(cfg, z)?);
+    }
+    let mut own = data::own_track(rec)?;
+    let start = first as i64 + origin;
+    let d: Vec<f64> = (0..z.len())
+        .map(|i| own.at((start + i as i64) as f64 / fs))
+        .collect();
+    Ok(FeatureSeries::from_analytic_and_own(cfg, z, &d)?)
+}
+
 /// One recording as a labelled sequence of the front end's output (approaches cropped
 /// to the positive window and the context it needs).
 /// `origin` is the front end's [`FrontEnd::origin_samples`].
@@ -422,7 +450,7 @@ fn sequence(
             }
             let (a, b) = (a as usize, b as usize);
             let lo = a - (cfg.context - cfg.window);
-            let series = Arc::new(FeatureSeries::from_analytic(cfg, &z[lo..b])?);
+            let series = Arc::new(features(rec, cfg, &z[lo..b], lo, fs, origin)?);
             Ok(LabeledSequence {
                 series,
                 class: Class::Positive,
@@ -431,7 +459,7 @@ fn sequence(
         }
         None => {
             let seq = LabeledSequence::whole(
-                Arc::new(FeatureSeries::from_analytic(cfg, &z)?),
+                Arc::new(features(rec, cfg, &z, 0, fs, origin)?),
                 Class::Negative,
             );
             if seq.starts(cfg).is_empty() {
@@ -493,8 +521,7 @@ fn validation_threshold(
         |r| {
             let x = data::load(r)?;
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
-            let run = offline::run_samples(x, r.meta.sample_rate, model, &cfg)
-                .with_context(|| format!("{}: scoring", r.meta.id))?;
+            let run = data::run_recording(r, x, model, &cfg)?;
             Ok(TrialScores {
                 trial: r.trial(true, dur),
                 start_s: run.start_s(),
@@ -614,18 +641,30 @@ pub fn run(a: Args) -> Result<()> {
     // the signal-health watchdog, calibrated from healthy training recordings
     let (wd_stats, wd_files) = calibrate_watchdog(&recs, model.front_end())?;
     let model = model.with_watchdog(wd_stats.1)?;
-    // the int8 path's activation ranges, from training recordings only
-    let (int8, int8_files) = super::quantize::calibrate(
-        &model,
-        &recs,
-        super::quantize::DEFAULT_RECORDINGS,
-        super::quantize::DEFAULT_WINDOWS,
-    )?;
-    let int8_windows = int8.windows();
-    let model = model.with_int8(int8)?;
+    // the int8 path's activation ranges, from training recordings only (not yet for
+    // a network with own-link inputs: its calibration would need their clearance)
+    let (model, int8_info) = if cfg.needs_own() {
+        eprintln!("train: no int8 calibration for a network with own-link inputs (f32 only)");
+        (
+            model,
+            serde_json::json!({"skipped": "own-link inputs: f32 only"}),
+        )
+    } else {
+        let (int8, int8_files) = super::quantize::calibrate(
+            &model,
+            &recs,
+            super::quantize::DEFAULT_RECORDINGS,
+            super::quantize::DEFAULT_WINDOWS,
+        )?;
+        let int8_windows = int8.windows();
+        (
+            model.with_int8(int8)?,
+            serde_json::json!({"recordings": int8_files, "windows": int8_windows}),
+        )
+    };
     let report = serde_json::json!({
         "watchdog": {"recordings": wd_files, "stats": wd_stats.0},
-        "int8": {"recordings": int8_files, "windows": int8_windows},
+        "int8": int8_info,
         "datasets": names,
         "train_days": a.train_days.0,
         "recordings": recs.len(),

@@ -62,3 +62,40 @@ pub fn simulate(out: &Path, scenario: &str, seed: u64, trials: u32, negatives: u
         "--no-progress",
     ]);
 }
+
+/// The tiny network and schedule the command-line tests train (4 channels, 3 layers,
+/// 2 epochs of 4 steps of 4 windows per class, a third held out for validation).
+pub const TINY_CNN: &[&str] = &[
+    "--channels",
+    "4",
+    "--layers",
+    "3",
+    "--steps",
+    "4",
+    "--epochs",
+    "2",
+    "--batch",
+    "4",
+    "--val-fraction",
+    "0.34",
+    "--no-progress",
+];
+
+/// `aurasense train --data DATA --out OUT EXTRA... TINY_CNN...`, which must succeed.
+pub fn train_tiny(data: &Path, out: &Path, extra: &[&str]) -> String {
+    let (data, out) = (s(data), s(out));
+    let mut args = vec!["train", "--data", &data, "--out", &out];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(TINY_CNN);
+    ok(&args)
+}
+
+/// `aurasense eval --data DATA --model MODEL EXTRA... --no-progress`, which must succeed:
+/// its stdout.
+pub fn eval(data: &Path, model: &Path, extra: &[&str]) -> String {
+    let (data, model) = (s(data), s(model));
+    let mut args = vec!["eval", "--data", &data, "--model", &model];
+    args.extend_from_slice(extra);
+    args.push("--no-progress");
+    ok(&args)
+}
