@@ -30,6 +30,7 @@
 //! | `wide-more-negatives` | as `four-channel-more-negatives` with 64 channels in place of 32 | the same | day 1 → day 2 |
 //! | `four-channel-more-data` | as `four-channel-long` | the same as `four-channel-more-negatives`, with a third session of approaches on day 1 (as many again) | day 1 → day 2 |
 //! | `own-link` | as `four-channel-more-negatives`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-negatives` | day 1 → day 2 |
+//! | `own-link-more-data` | as `own-link` | the same as `four-channel-more-data` | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -187,6 +188,15 @@ const MOVING: &[&str] = &["moving", "static"];
 const STATIC_ARM: &[&str] = &["static-arm"];
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
 const SVM: &[&str] = &["--classifier", "svm"];
+/// Day 1 with a second session of obstacle-free runs and a third of approaches.
+const MORE_DATA: &[&str] = &[
+    "moving",
+    "static",
+    "moving-negatives",
+    "static-negatives",
+    "moving-positives",
+    "static-positives",
+];
 /// `four-channel-long`'s schedule with the own-link channels beside the sound.
 const OWN: &[&str] = &[
     "--features",
@@ -218,7 +228,7 @@ const fn day1(
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 14] = [
+const RUNS: [Run; 15] = [
     day1("four-channel", &[], MOVING, MOVING),
     Run {
         train_day: "2",
@@ -259,25 +269,14 @@ const RUNS: [Run; 14] = [
         &["moving", "static", "moving-negatives", "static-negatives"],
         MOVING,
     ),
-    day1(
-        "four-channel-more-data",
-        LONG,
-        &[
-            "moving",
-            "static",
-            "moving-negatives",
-            "static-negatives",
-            "moving-positives",
-            "static-positives",
-        ],
-        MOVING,
-    ),
+    day1("four-channel-more-data", LONG, MORE_DATA, MOVING),
     day1(
         "own-link",
         OWN,
         &["moving", "static", "moving-negatives", "static-negatives"],
         MOVING,
     ),
+    day1("own-link-more-data", OWN, MORE_DATA, MOVING),
     day1("static-arm", &[], STATIC_ARM, STATIC_ARM),
     day1("svm-static-arm", SVM, STATIC_ARM, STATIC_ARM),
     day1("svm-static-object", SVM, &["static"], &["static"]),
