@@ -14,7 +14,7 @@
 //! recording session of obstacle-free runs on day 1 (`simulate --session 1 --trials 0`:
 //! 288 of the moving-arm kind, 60 of the static-object kind) and a third session of
 //! approaches alone on day 1 (`simulate --session 2 --days 1 --negatives 0`: 576 and
-//! 60). It then trains on the
+//! 60), and a fourth (`--session 3`, the same sizes). It then trains on the
 //! training day and evaluates on the held-out day through the streaming pipeline, for
 //! each of these runs:
 //!
@@ -31,6 +31,8 @@
 //! | `four-channel-more-data` | as `four-channel-long` | the same as `four-channel-more-negatives`, with a third session of approaches on day 1 (as many again) | day 1 → day 2 |
 //! | `own-link` | as `four-channel-more-negatives`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-negatives` | day 1 → day 2 |
 //! | `own-link-more-data` | as `own-link` | the same as `four-channel-more-data` | day 1 → day 2 |
+//! | `own-cancel-more-data` | as `own-link-more-data`, with the own link's standing wave fitted and removed from the sound channels (`--own-cancel`) | the same as `four-channel-more-data` | day 1 → day 2 |
+//! | `four-channel-most-data` | as `four-channel-long` | the same as `four-channel-more-data`, with a fourth session of approaches on day 1 (three times the day's approaches in all) | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -107,8 +109,10 @@ struct Data {
 const SESSION_1_DAY_1: &[&str] = &["--session", "1", "--trials", "0", "--days", "1"];
 /// Approaches alone, of a third session on day 1.
 const SESSION_2_DAY_1: &[&str] = &["--session", "2", "--days", "1"];
+/// Approaches alone, of a fourth session on day 1.
+const SESSION_3_DAY_1: &[&str] = &["--session", "3", "--days", "1"];
 
-const DATA: [Data; 7] = [
+const DATA: [Data; 9] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -161,6 +165,23 @@ const DATA: [Data; 7] = [
         flags: SESSION_2_DAY_1,
         negatives: Some("0"),
     },
+    // Session 3: as many approaches again on day 1.
+    Data {
+        key: "moving-positives-3",
+        dir: "data-moving-positives-3",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_3_DAY_1,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "static-positives-3",
+        dir: "data-static-positives-3",
+        scenario: "field-moving-arm-static-object",
+        trials: Some(false),
+        flags: SESSION_3_DAY_1,
+        negatives: Some("0"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -197,6 +218,29 @@ const MORE_DATA: &[&str] = &[
     "moving-positives",
     "static-positives",
 ];
+/// [`OWN`] with the own link's standing wave cancelled in the sound channels.
+const OWN_CANCEL: &[&str] = &[
+    "--features",
+    "envelope,phase,context,context_phase,own,own_cos,own_sin",
+    "--own-cancel",
+    "--epochs",
+    "80",
+    "--patience",
+    "10",
+    "--cosine",
+    "0.05",
+];
+/// [`MORE_DATA`] with a fourth session of approaches on day 1.
+const MOST_DATA: &[&str] = &[
+    "moving",
+    "static",
+    "moving-negatives",
+    "static-negatives",
+    "moving-positives",
+    "static-positives",
+    "moving-positives-3",
+    "static-positives-3",
+];
 /// `four-channel-long`'s schedule with the own-link channels beside the sound.
 const OWN: &[&str] = &[
     "--features",
@@ -228,7 +272,7 @@ const fn day1(
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 15] = [
+const RUNS: [Run; 17] = [
     day1("four-channel", &[], MOVING, MOVING),
     Run {
         train_day: "2",
@@ -277,6 +321,8 @@ const RUNS: [Run; 15] = [
         MOVING,
     ),
     day1("own-link-more-data", OWN, MORE_DATA, MOVING),
+    day1("four-channel-most-data", LONG, MOST_DATA, MOVING),
+    day1("own-cancel-more-data", OWN_CANCEL, MORE_DATA, MOVING),
     day1("static-arm", &[], STATIC_ARM, STATIC_ARM),
     day1("svm-static-arm", SVM, STATIC_ARM, STATIC_ARM),
     day1("svm-static-object", SVM, &["static"], &["static"]),

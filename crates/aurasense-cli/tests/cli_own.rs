@@ -1,6 +1,6 @@
 //! A CNN with the arm's own-link clearance beside the sound, end to end: `simulate`
-//! logs every arm recording's joint state, `train --features ...,own,own_cos,own_sin`
-//! takes the clearance from it through the dataset's self geometry, `eval` scores
+//! logs every arm recording's joint state, `train --features ...,own,own_cos,own_sin
+//! --own-cancel` takes the clearance from it through the dataset's self geometry, `eval` scores
 //! with it through the pipeline (and agrees with an independent recomputation
 //! through the libraries), and wherever the clearance is missing the model is
 //! refused with a clear message.
@@ -34,7 +34,7 @@ fn fixture() -> &'static Fixture {
         let data = dir.join("data");
         let model = dir.join("model");
         common::simulate(&data, "field-moving-arm-static-object", 3, 3, 2);
-        common::train_tiny(&data, &model, &["--features", OWN_FEATURES]);
+        common::train_tiny(&data, &model, &["--features", OWN_FEATURES, "--own-cancel"]);
         Fixture { dir, data, model }
     })
 }
@@ -50,7 +50,7 @@ fn fails(args: &[&str]) -> String {
 fn eval_scores_with_the_recordings_own_link_clearance() {
     let f = fixture();
     let model = Model::load(&f.model).unwrap();
-    assert!(model.config().needs_own());
+    assert!(model.config().needs_own() && model.config().own_cancel);
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(f.model.join("report.json")).unwrap())
             .unwrap();
@@ -166,4 +166,16 @@ fn without_joints_or_a_self_model_the_model_is_refused() {
     let out = s(&f.dir.join("scores.csv"));
     let msg = fails(&["score", &s(&wav), "--model", &s(&f.model), "--out", &out]);
     assert!(msg.contains("own-link"), "{msg}");
+    // cancelling needs the fringe pair
+    let msg = fails(&[
+        "train",
+        "--data",
+        &s(&f.data),
+        "--out",
+        &s(&f.dir.join("m2")),
+        "--features",
+        "envelope,phase,own",
+        "--own-cancel",
+    ]);
+    assert!(msg.contains("own_fringe_cos"), "{msg}");
 }

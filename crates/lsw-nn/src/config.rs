@@ -42,9 +42,10 @@ pub const MAX_KERNEL: usize = 1024;
 /// Most accepted weights of a network (400 MB of f32): bounds what a config from a
 /// file may make the model allocate before its checkpoint is read.
 pub const MAX_PARAMETERS: u64 = 100_000_000;
-/// The length over which [`Feature::OwnProximity`] falls by `e`, m: the own link's
-/// standing wave matters within a few centimetres.
-pub const OWN_DECAY_M: f64 = 0.03;
+/// The length `d0` of the own-link channels' fall-off with clearance `d`,
+/// `w(d) = (d0 / (d0 + d))^2`, m: the spreading of the leaked wave and of its echo
+/// (`docs/lsw-physics`'s `decay(d)`; the simulated rig's 2 cm).
+pub const OWN_DECAY_M: f64 = 0.02;
 /// The speed of sound of [`Feature::OwnFringeCos`]'s wavenumber, m/s (air at 20 C).
 pub const SPEED_OF_SOUND_M_S: f64 = 343.0;
 /// Positive windows per batch.
@@ -80,7 +81,7 @@ pub enum Feature {
     /// The imaginary part, `Im z[n]`, normalised as [`Feature::AnalyticReal`].
     AnalyticImag,
     /// Not in the paper, and not from the sound: how near the arm's own nearest link
-    /// is, `w(d) = exp(-d / OWN_DECAY_M)` of its clearance `d` (m) from the
+    /// is, `w(d) = (OWN_DECAY_M / (OWN_DECAY_M + d))^2` of its clearance `d` (m) from the
     /// sensorised link, which the robot knows from its joint state and its geometry
     /// (see [`crate::FeatureSeries::from_analytic_and_own`]). Block-averaged over the
     /// whole context as the context channels are, and not normalised (its level is
@@ -249,6 +250,14 @@ pub struct CnnConfig {
     /// `carrier_relative` only: the relative envelope change (fraction of the carrier
     /// level; for the phase, radians) that maps to 1.0 (1e-3).
     pub relative_unit: f64,
+    /// Not in the paper; `carrier_relative` with the own-link fringe pair
+    /// ([`Feature::OwnFringeCos`], [`Feature::OwnFringeSin`]) among the features only:
+    /// the detrend of every sound channel also fits the own link's standing wave (the
+    /// pair's raw values over the context, two more least-squares regressors) and
+    /// removes it, so what is left is the sound of everything but the arm's own link
+    /// (false; absent from a config file when false).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub own_cancel: bool,
     /// Number of Conv1d + batch norm + ReLU blocks (7).
     pub layers: usize,
     /// Output channels of every convolution (256).
@@ -278,6 +287,7 @@ impl Default for CnnConfig {
             normalisation: Normalisation::ZScore,
             detrend_order: 2,
             relative_unit: 1e-3,
+            own_cancel: false,
             layers: PAPER_LAYERS,
             channels: PAPER_CHANNELS,
             kernel: PAPER_KERNEL,
@@ -402,6 +412,18 @@ impl CnnConfig {
                 "context",
                 self.context as f64,
                 format!("must be >= window ({})", self.window),
+            ));
+        }
+        if self.own_cancel
+            && !(self.normalisation == Normalisation::CarrierRelative
+                && self.features.contains(&Feature::OwnFringeCos)
+                && self.features.contains(&Feature::OwnFringeSin))
+        {
+            return Err(NnError::invalid(
+                "own_cancel",
+                1.0,
+                "cancelling the own link's standing wave needs carrier_relative normalisation \
+                 and the own_fringe_cos and own_fringe_sin features",
             ));
         }
         if self.features.iter().any(|f| f.is_context() || f.is_own())

@@ -102,7 +102,8 @@ pub(crate) fn context_channel(older: &[f64], newer: &[f64], eps: f64, out: &mut 
 /// [`CnnConfig::own_wavenumber`]. 0 for the sound's channels.
 #[inline]
 pub(crate) fn own_raw(raw: RawSignal, k: f64, d_m: f64) -> f64 {
-    let w = (-d_m / OWN_DECAY_M).exp();
+    let r = OWN_DECAY_M / (OWN_DECAY_M + d_m);
+    let w = r * r;
     match raw {
         RawSignal::OwnProximity => w,
         RawSignal::OwnCos => w * (2.0 * k * d_m).cos(),
@@ -149,13 +150,34 @@ fn block_means(older: &[f64], newer: &[f64], out: &mut [f32]) {
     }
 }
 
+/// The own link's fringe pair over a window's context (each `older ++ newer`, as
+/// the channel's own context): the raw [`Feature::OwnFringeCos`] and
+/// [`Feature::OwnFringeSin`] values, the regressors of [`CnnConfig::own_cancel`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct OwnFringe<'a> {
+    pub cos: (&'a [f64], &'a [f64]),
+    pub sin: (&'a [f64], &'a [f64]),
+}
+
+/// The positions of [`Feature::OwnFringeCos`] and [`Feature::OwnFringeSin`] among
+/// the features when [`CnnConfig::own_cancel`] needs them as regressors.
+pub(crate) fn own_fringe_index(cfg: &CnnConfig) -> Option<(usize, usize)> {
+    if !cfg.own_cancel {
+        return None;
+    }
+    let at = |f: Feature| cfg.features.iter().position(|&g| g == f);
+    Some((at(Feature::OwnFringeCos)?, at(Feature::OwnFringeSin)?))
+}
+
 /// Normalise one channel (`feature`) of the window whose context is `older ++ newer`
-/// into `out` (`window` values), as `cfg.normalisation` says.
+/// into `out` (`window` values), as `cfg.normalisation` says; `own` is the own
+/// link's fringe pair over the same context when `cfg.own_cancel` asks for it.
 pub(crate) fn normalise(
     cfg: &CnnConfig,
     feature: Feature,
     older: &[f64],
     newer: &[f64],
+    own: Option<OwnFringe<'_>>,
     out: &mut [f32],
 ) {
     if feature.is_own() {
@@ -170,8 +192,127 @@ pub(crate) fn normalise(
     match (cfg.normalisation, feature.is_context()) {
         (Normalisation::ZScore, false) => normalise_channel(older, newer, cfg.norm_eps, out),
         (Normalisation::ZScore, true) => context_channel(older, newer, cfg.norm_eps, out),
-        (Normalisation::CarrierRelative, ctx) => {
-            carrier_relative(cfg, feature.is_envelope(), ctx, older, newer, out)
+        (Normalisation::CarrierRelative, ctx) => match own.filter(|_| cfg.own_cancel) {
+            Some(own) => {
+                carrier_relative_own(cfg, feature.is_envelope(), ctx, older, newer, own, out)
+            }
+            None => carrier_relative(cfg, feature.is_envelope(), ctx, older, newer, out),
+        },
+    }
+}
+
+/// Least squares of the context `x` on `[1, u, u^2]` (to degree `order`) and the own
+/// link's fringe pair `(c, s)`, with `u_i = 2 i / (n - 1) - 1`: the coefficients of
+/// `[1, u, u^2, c, s]` (unused terms 0) and the context's mean. A tiny ridge keeps the
+/// normal equations solvable when a regressor is constant or zero over the context
+/// (an arm at rest, an own link far away); the residual is unaffected then.
+#[allow(clippy::needless_range_loop)] // a 5 x 5 matrix reads best by index
+fn fit_trend_own(x: (&[f64], &[f64]), own: OwnFringe<'_>, order: usize) -> ([f64; 5], f64) {
+    let n = x.0.len() + x.1.len();
+    let du = if n > 1 { 2.0 / (n - 1) as f64 } else { 0.0 };
+    // the polynomial terms in use, then c and s (no allocation: this runs per window)
+    let p = order.min(2) + 1;
+    let mut terms = [0, 1, 2, 3, 4];
+    terms[p] = 3;
+    terms[p + 1] = 4;
+    let k = p + 2;
+    let active = &terms[..k];
+    let mut a = [[0.0f64; 6]; 5];
+    let mut sum = 0.0;
+    let xs = x.0.iter().chain(x.1);
+    let cs = own.cos.0.iter().chain(own.cos.1);
+    let ss = own.sin.0.iter().chain(own.sin.1);
+    for (i, ((&xv, &c), &sv)) in xs.zip(cs).zip(ss).enumerate() {
+        let u = if n > 1 { i as f64 * du - 1.0 } else { 0.0 };
+        let phi = [1.0, u, u * u, c, sv];
+        for (r, &ir) in active.iter().enumerate() {
+            for (q, &iq) in active.iter().enumerate().skip(r) {
+                a[r][q] += phi[ir] * phi[iq];
+            }
+            a[r][5] += phi[ir] * xv;
+        }
+        sum += xv;
+    }
+    let mean = if n > 0 { sum / n as f64 } else { 0.0 };
+    let trace: f64 = (0..k).map(|r| a[r][r]).sum();
+    let ridge = 1e-12 * trace.max(1e-300);
+    for r in 0..k {
+        for q in 0..r {
+            a[r][q] = a[q][r];
+        }
+        a[r][r] += ridge;
+    }
+    // Gaussian elimination with partial pivoting on the k x k system (column 5: rhs)
+    for col in 0..k {
+        let piv = (col..k)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
+        a.swap(col, piv);
+        let d = a[col][col];
+        if d.abs() < 1e-300 {
+            continue;
+        }
+        let pivot_row = a[col];
+        for (r, row) in a.iter_mut().enumerate().take(k) {
+            if r != col {
+                let f = row[col] / d;
+                for q in col..k {
+                    row[q] -= f * pivot_row[q];
+                }
+                row[5] -= f * pivot_row[5];
+            }
+        }
+    }
+    let mut coef = [0.0f64; 5];
+    for (r, &ir) in active.iter().enumerate() {
+        let d = a[r][r];
+        coef[ir] = if d.abs() < 1e-300 { 0.0 } else { a[r][5] / d };
+    }
+    (coef, mean)
+}
+
+/// [`carrier_relative`] with the own link's standing wave fitted and removed too
+/// (see [`CnnConfig::own_cancel`]).
+fn carrier_relative_own(
+    cfg: &CnnConfig,
+    envelope: bool,
+    context: bool,
+    older: &[f64],
+    newer: &[f64],
+    own: OwnFringe<'_>,
+    out: &mut [f32],
+) {
+    let n = older.len() + newer.len();
+    let (c, mean) = fit_trend_own((older, newer), own, cfg.detrend_order);
+    let level = if envelope { mean.abs() } else { 1.0 };
+    let scale = 1.0 / (cfg.relative_unit * level + cfg.norm_eps);
+    let du = if n > 1 { 2.0 / (n - 1) as f64 } else { 0.0 };
+    let cs = own.cos.0.iter().chain(own.cos.1);
+    let ss = own.sin.0.iter().chain(own.sin.1);
+    let mut resid =
+        older
+            .iter()
+            .chain(newer)
+            .zip(cs.zip(ss))
+            .enumerate()
+            .map(|(i, (&x, (&co, &si)))| {
+                let u = if n > 1 { i as f64 * du - 1.0 } else { 0.0 };
+                x - (c[0] + u * (c[1] + u * c[2]) + c[3] * co + c[4] * si)
+            });
+    let w = out.len();
+    if context {
+        let block = n / w.max(1);
+        for o in out.iter_mut() {
+            let mut acc = 0.0;
+            for _ in 0..block {
+                acc += resid.next().unwrap_or(0.0);
+            }
+            *o = (acc / block.max(1) as f64 * scale) as f32;
+        }
+    } else {
+        let mut r = resid.skip(n - w);
+        for o in out.iter_mut() {
+            *o = (r.next().unwrap_or(0.0) * scale) as f32;
         }
     }
 }
@@ -425,13 +566,18 @@ impl FeatureSeries {
                 ),
             });
         }
+        let ctx = |c: usize| &self.channels[c][end - cfg.context..end];
+        let own = own_fringe_index(cfg).map(|(c, s)| OwnFringe {
+            cos: (ctx(c), &[][..]),
+            sin: (ctx(s), &[][..]),
+        });
         for ((ch, f), o) in self
             .channels
             .iter()
             .zip(&cfg.features)
             .zip(out.chunks_exact_mut(cfg.window))
         {
-            normalise(cfg, *f, &ch[end - cfg.context..end], &[], o);
+            normalise(cfg, *f, &ch[end - cfg.context..end], &[], own, o);
         }
         Ok(())
     }
@@ -735,9 +881,9 @@ mod tests {
         let s = FeatureSeries::from_analytic_and_own(&cfg, &z, &d).unwrap();
         let k = std::f64::consts::TAU * cfg.carrier_hz / 343.0;
         let closed = [
-            |d: f64, _k: f64| (-d / 0.03).exp(),
-            |d: f64, k: f64| (-d / 0.03).exp() * (2.0 * k * d).cos(),
-            |d: f64, k: f64| (-d / 0.03).exp() * (2.0 * k * d).sin(),
+            |d: f64, _k: f64| (0.02 / (0.02 + d)).powi(2),
+            |d: f64, k: f64| (0.02 / (0.02 + d)).powi(2) * (2.0 * k * d).cos(),
+            |d: f64, k: f64| (0.02 / (0.02 + d)).powi(2) * (2.0 * k * d).sin(),
         ];
         let mut out = vec![0.0f32; 4 * 8];
         for e in [32, 48, 64] {
@@ -768,5 +914,85 @@ mod tests {
         };
         assert!(odd.validate().is_err());
         assert!(cfg.needs_own() && !tiny().needs_own());
+    }
+
+    #[test]
+    fn own_cancel_removes_the_own_links_standing_wave_and_keeps_the_rest() {
+        // the phase deviation = a slow trend + the own link's standing wave at the
+        // clearance d (ramping 3 -> 5 cm: several fringes), with a complex amplitude
+        // the network cannot know; plus, second, an independent 2-sample-period ripple
+        let (fs, fc) = (96_000.0, 19_000.0);
+        let base = CnnConfig {
+            features: vec![
+                Feature::PhaseDeviation,
+                Feature::OwnFringeCos,
+                Feature::OwnFringeSin,
+            ],
+            normalisation: Normalisation::CarrierRelative,
+            context: 256,
+            ..tiny()
+        };
+        let cancel = CnnConfig {
+            own_cancel: true,
+            ..base.clone()
+        };
+        let n = 256;
+        let k = base.own_wavenumber();
+        let d: Vec<f64> = (0..n).map(|i| 0.03 + 0.02 * i as f64 / 255.0).collect();
+        let w = |d: f64| (0.02 / (0.02 + d)).powi(2);
+        let selfwave = |i: usize| {
+            let t = 2.0 * k * d[i];
+            w(d[i]) * (0.02 * t.cos() - 0.013 * t.sin())
+        };
+        let ripple = |i: usize| 0.004 * if i.is_multiple_of(2) { 1.0 } else { -1.0 };
+        let z_of = |dev: &dyn Fn(usize) -> f64| -> Vec<Complex32> {
+            (0..n)
+                .map(|i| {
+                    let phi = std::f64::consts::TAU * fc / fs * i as f64 + dev(i);
+                    Complex32::new(phi.cos() as f32, phi.sin() as f32)
+                })
+                .collect()
+        };
+        let trend = |i: usize| 0.01 + 0.0005 * i as f64 - 1e-6 * (i * i) as f64;
+        let mut out = vec![0.0f32; 3 * 8];
+        // the own link alone: cancelled to the f32 phase's precision; not without it
+        let z = z_of(&|i| trend(i) + selfwave(i));
+        for (cfg, small) in [(&cancel, true), (&base, false)] {
+            let s = FeatureSeries::from_analytic_and_own(cfg, &z, &d).unwrap();
+            s.write_window(cfg, 256, &mut out).unwrap();
+            let peak = out[..8].iter().fold(0.0f32, |m, x| m.max(x.abs()));
+            // relative_unit 1e-3 rad: 0.1 is 1e-4 rad, the f32 phase's own resolution
+            assert_eq!(
+                peak < 0.1,
+                small,
+                "own_cancel {}: peak {peak}",
+                cfg.own_cancel
+            );
+        }
+        // with the ripple on top, what is left is the ripple (it is not the own link's),
+        // to within what of it the 5 regressors absorb over a 256-sample context
+        let z = z_of(&|i| trend(i) + selfwave(i) + ripple(i));
+        let s = FeatureSeries::from_analytic_and_own(&cancel, &z, &d).unwrap();
+        s.write_window(&cancel, 256, &mut out).unwrap();
+        for (j, &got) in out[..8].iter().enumerate() {
+            let want = ripple(248 + j) / 1e-3;
+            assert!(
+                (f64::from(got) - want).abs() < 0.1 * want.abs(),
+                "sample {j}: {got} vs {want}"
+            );
+        }
+        // cancelling needs carrier-relative normalisation and the fringe pair
+        for bad in [
+            CnnConfig {
+                normalisation: Normalisation::ZScore,
+                ..cancel.clone()
+            },
+            CnnConfig {
+                features: vec![Feature::PhaseDeviation, Feature::OwnFringeCos],
+                ..cancel.clone()
+            },
+        ] {
+            assert!(bad.validate().is_err());
+        }
     }
 }

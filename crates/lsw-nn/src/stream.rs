@@ -22,7 +22,8 @@ use crate::engine::{
     Engine, EngineConfig, Int8Calibration, Int8Engine, Int8Workspace, Precision, Workspace,
 };
 use crate::features::{
-    check_finite_z, check_own, magnitude, needs_own_error, normalise, own_raw, unwrapper,
+    check_finite_z, check_own, magnitude, needs_own_error, normalise, own_fringe_index, own_raw,
+    unwrapper, OwnFringe,
 };
 use crate::weights::CnnWeights;
 
@@ -53,6 +54,8 @@ pub struct StreamScorer {
     /// Scratch for the unwrapped phase of one chunk.
     psi: Vec<f64>,
     rings: Vec<Vec<f64>>,
+    /// The rings of the own link's fringe pair, when the config cancels it.
+    own_fringe: Option<(usize, usize)>,
     /// Next write position in the rings.
     pos: usize,
     /// Samples pushed since `reset`.
@@ -119,6 +122,7 @@ impl StreamScorer {
             unwrapper: unwrapper(cfg)?,
             psi: vec![0.0; PSI_CHUNK],
             rings: vec![vec![0.0; cfg.context]; cfg.in_channels()],
+            own_fringe: own_fringe_index(cfg),
             pos: 0,
             seen: 0,
             batch: vec![0.0; max_batch * window_len],
@@ -257,15 +261,23 @@ impl StreamScorer {
         let cfg = &self.config;
         let wl = self.window_len;
         let slot = &mut self.batch[self.staged * wl..(self.staged + 1) * wl];
-        for ((ring, f), out) in self
-            .rings
+        // Oldest sample is at `pos` (the ring is full when a window is staged).
+        let parts = |c: usize| {
+            let (newer, older) = self.rings[c].split_at(self.pos);
+            (older, newer)
+        };
+        let own = self.own_fringe.map(|(c, s)| OwnFringe {
+            cos: parts(c),
+            sin: parts(s),
+        });
+        for (c, (f, out)) in cfg
+            .features
             .iter()
-            .zip(&cfg.features)
             .zip(slot.chunks_exact_mut(cfg.window))
+            .enumerate()
         {
-            // Oldest sample is at `pos` (the ring is full when a window is staged).
-            let (newer, older) = ring.split_at(self.pos);
-            normalise(cfg, *f, older, newer, out);
+            let (older, newer) = parts(c);
+            normalise(cfg, *f, older, newer, own, out);
         }
         self.staged += 1;
     }

@@ -313,8 +313,9 @@ fn streaming_equals_batch_scoring_for_any_block_split() {
         features: vec![lsw_nn::Feature::AnalyticReal, lsw_nn::Feature::AnalyticImag],
         ..cfg.clone()
     });
-    // the sound with the own-link clearance beside it
-    check_stream_vs_batch(&CnnConfig {
+    // the sound with the own-link clearance beside it, and with the own link's
+    // standing wave cancelled
+    let own = CnnConfig {
         features: vec![
             lsw_nn::Feature::Envelope,
             lsw_nn::Feature::ContextPhase,
@@ -324,6 +325,11 @@ fn streaming_equals_batch_scoring_for_any_block_split() {
         ],
         normalisation: lsw_nn::Normalisation::CarrierRelative,
         ..cfg
+    };
+    check_stream_vs_batch(&own);
+    check_stream_vs_batch(&CnnConfig {
+        own_cancel: true,
+        ..own
     });
 }
 

@@ -251,6 +251,7 @@ fn cnn_only_flags(a: &train::Args) -> Result<Vec<&'static str>> {
     flag(a.recal.is_some(), "--recal");
     flag(a.unit.is_some(), "--unit");
     flag(a.order.is_some(), "--order");
+    flag(a.own_cancel, "--own-cancel");
     flag(a.batch.is_some(), "--batch");
     flag(a.channels.is_some(), "--channels");
     flag(a.layers.is_some(), "--layers");

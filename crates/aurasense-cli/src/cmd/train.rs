@@ -126,6 +126,11 @@ pub struct Args {
     /// Carrier-relative detrend order, 0..=2 (2).
     #[arg(long, value_parser = util::parse_size)]
     pub order: Option<usize>,
+    /// Cancel the arm's own link's standing wave in the sound channels: the
+    /// carrier-relative detrend also fits the own-link fringe pair and removes it
+    /// (needs --norm carrier and own_cos,own_sin in --features).
+    #[arg(long)]
+    pub own_cancel: bool,
     /// Windows per class per batch, 1..=1024 and at most 32768 / the channels (128 for
     /// the paper's 256): a step's activations stay within about 4 GB (preset's by
     /// default: 16, the paper's).
@@ -329,6 +334,7 @@ fn configs(a: &Args, fs: f64, carrier: f64) -> Result<(CnnConfig, TrainConfig)> 
     if let Some(o) = a.order {
         cfg.detrend_order = o;
     }
+    cfg.own_cancel = a.own_cancel;
     if let Some(c) = bounded("--channels", a.channels, 1, MAX_CHANNELS)? {
         cfg.channels = c;
     }
