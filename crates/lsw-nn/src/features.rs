@@ -242,31 +242,10 @@ fn fit_trend_own(x: (&[f64], &[f64]), own: OwnFringe<'_>, order: usize) -> ([f64
         }
         a[r][r] += ridge;
     }
-    // Gaussian elimination with partial pivoting on the k x k system (column 5: rhs)
-    for col in 0..k {
-        let piv = (col..k)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap_or(col);
-        a.swap(col, piv);
-        let d = a[col][col];
-        if d.abs() < 1e-300 {
-            continue;
-        }
-        let pivot_row = a[col];
-        for (r, row) in a.iter_mut().enumerate().take(k) {
-            if r != col {
-                let f = row[col] / d;
-                for q in col..k {
-                    row[q] -= f * pivot_row[q];
-                }
-                row[5] -= f * pivot_row[5];
-            }
-        }
-    }
+    let sol = solve_normal(&mut a, k);
     let mut coef = [0.0f64; 5];
     for (r, &ir) in active.iter().enumerate() {
-        let d = a[r][r];
-        coef[ir] = if d.abs() < 1e-300 { 0.0 } else { a[r][5] / d };
+        coef[ir] = sol[r];
     }
     (coef, mean)
 }
@@ -317,6 +296,38 @@ fn carrier_relative_own(
     }
 }
 
+/// Solves the `k x k` system in `a[..k][..k]` (right-hand side `a[r][5]`, `k <= 5`) by
+/// Gaussian elimination with partial pivoting; an unknown whose pivot vanishes is 0.
+#[allow(clippy::needless_range_loop)] // a 5 x 5 matrix reads best by index
+fn solve_normal(a: &mut [[f64; 6]; 5], k: usize) -> [f64; 5] {
+    for col in 0..k {
+        let piv = (col..k)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
+        a.swap(col, piv);
+        let d = a[col][col];
+        if d.abs() < 1e-300 {
+            continue;
+        }
+        let pivot_row = a[col];
+        for (r, row) in a.iter_mut().enumerate().take(k) {
+            if r != col {
+                let f = row[col] / d;
+                for q in col..k {
+                    row[q] -= f * pivot_row[q];
+                }
+                row[5] -= f * pivot_row[5];
+            }
+        }
+    }
+    let mut x = [0.0f64; 5];
+    for r in 0..k {
+        let d = a[r][r];
+        x[r] = if d.abs() < 1e-300 { 0.0 } else { a[r][5] / d };
+    }
+    x
+}
+
 /// Least-squares polynomial trend of degree `order` (<= 2) of `x` over
 /// `u_i = 2 i / (n - 1) - 1`; returns `[c_0, c_1, c_2]` (unused terms 0) and the mean.
 fn fit_trend(older: &[f64], newer: &[f64], order: usize) -> ([f64; 3], f64) {
@@ -340,37 +351,14 @@ fn fit_trend(older: &[f64], newer: &[f64], order: usize) -> ([f64; 3], f64) {
     }
     let mean = if n > 0 { t[0] / n as f64 } else { 0.0 };
     let k = order.min(2) + 1;
-    // Normal equations A c = t with A[r][c] = S_{r + c}; Gaussian elimination with
-    // partial pivoting (at most 3 x 3).
-    let mut a = [[0.0f64; 4]; 3];
+    // Normal equations A c = t with A[r][c] = S_{r + c} (at most 3 x 3).
+    let mut a = [[0.0f64; 6]; 5];
     for r in 0..k {
         a[r][..k].copy_from_slice(&s[r..r + k]);
-        a[r][3] = t[r];
+        a[r][5] = t[r];
     }
-    for col in 0..k {
-        let piv = (col..k)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap_or(col);
-        a.swap(col, piv);
-        let d = a[col][col];
-        if d.abs() < 1e-300 {
-            continue;
-        }
-        let pivot_row = a[col];
-        for (r, row) in a.iter_mut().enumerate().take(k) {
-            if r != col {
-                let f = row[col] / d;
-                for (x, p) in row.iter_mut().zip(&pivot_row).skip(col) {
-                    *x -= f * p;
-                }
-            }
-        }
-    }
-    let mut coef = [0.0f64; 3];
-    for (r, c) in coef.iter_mut().enumerate().take(k) {
-        let d = a[r][r];
-        *c = if d.abs() < 1e-300 { 0.0 } else { a[r][3] / d };
-    }
+    let sol = solve_normal(&mut a, k);
+    let coef = [sol[0], sol[1], sol[2]];
     (coef, mean)
 }
 
