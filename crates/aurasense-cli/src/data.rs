@@ -32,9 +32,9 @@ pub struct Rec {
     pub wav: PathBuf,
     /// Its joint-state track, if it has one.
     pub joints: Option<PathBuf>,
-    /// The arm's self geometry of its dataset, if known: a simulated dataset's
-    /// (`simulation.json`); no other self model is read yet.
-    pub self_model: Option<Arc<SelfGeometry>>,
+    /// The arm's self geometry of its dataset: a simulated dataset's (from its
+    /// `simulation.json`; no other self model is read yet), or why there is none.
+    pub self_model: std::result::Result<Arc<SelfGeometry>, Arc<str>>,
 }
 
 impl Rec {
@@ -93,7 +93,10 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
     for (i, d) in dirs.iter().enumerate() {
         let ds =
             Dataset::open(d).with_context(|| format!("cannot open dataset {}", d.display()))?;
-        let self_model = self_geometry(d)?.map(Arc::new);
+        // only a model with own-link inputs needs it: a dataset without one still opens
+        let self_model = self_geometry(d)
+            .map(Arc::new)
+            .map_err(|e| Arc::from(format!("{e:#}")));
         for m in ds.recordings() {
             if days.contains(&m.day) {
                 out.push(Rec {
@@ -113,14 +116,18 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
 }
 
 /// The simulated arm's self geometry from a dataset's `simulation.json` (its
-/// `config.link`); `None` for a dataset without one (a recording of a real rig).
+/// `config.link`).
 ///
 /// # Errors
-/// A `simulation.json` that cannot be read or holds no valid link config.
-fn self_geometry(dir: &Path) -> Result<Option<SelfGeometry>> {
+/// No `simulation.json` (a recording of a real rig: only simulated datasets carry a
+/// self model so far), or one that cannot be read or holds no valid link config.
+fn self_geometry(dir: &Path) -> Result<SelfGeometry> {
     let path = dir.join(lsw_sim::SIMULATION_FILE);
     if !path.is_file() {
-        return Ok(None);
+        bail!(
+            "no {} (only simulated datasets carry a self model so far)",
+            lsw_sim::SIMULATION_FILE
+        );
     }
     let text = crate::util::read_small(&path)?;
     let v: serde_json::Value =
@@ -129,7 +136,7 @@ fn self_geometry(dir: &Path) -> Result<Option<SelfGeometry>> {
         .with_context(|| format!("{}: its `config` is not a simulator config", path.display()))?;
     cfg.validate()
         .with_context(|| format!("{}: its `config`", path.display()))?;
-    Ok(Some(SelfGeometry::new(cfg.link)))
+    Ok(SelfGeometry::new(cfg.link))
 }
 
 /// A recording's own-link clearance track: its joint-state track through its
@@ -145,10 +152,11 @@ pub fn own_track(rec: &Rec) -> Result<OwnTrack> {
             "recording {id}: the model needs the arm's own-link clearance, but the recording has no joint-state track (`joints_file`)"
         );
     };
-    let Some(model) = &rec.self_model else {
-        bail!(
-            "recording {id}: the model needs the arm's own-link clearance, but its dataset has no self model (only simulated datasets carry one, in simulation.json)"
-        );
+    let model = match &rec.self_model {
+        Ok(m) => m,
+        Err(why) => bail!(
+            "recording {id}: the model needs the arm's own-link clearance, but its dataset has no self model: {why}"
+        ),
     };
     let joints = lsw_hw::read_joints(path).with_context(|| format!("recording {id}"))?;
     OwnTrack::new(&joints, model.as_ref()).with_context(|| format!("recording {id}"))
