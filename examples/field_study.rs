@@ -29,8 +29,7 @@
 //! | `four-channel-more-negatives` | as `four-channel-long` | the same, with the 348 extra obstacle-free runs on day 1 | day 1 → day 2 |
 //! | `wide-more-negatives` | as `four-channel-more-negatives` with 64 channels in place of 32 | the same | day 1 → day 2 |
 //! | `four-channel-more-data` | as `four-channel-long` | the same as `four-channel-more-negatives`, with a third session of approaches on day 1 (as many again) | day 1 → day 2 |
-//! | `own-link` | as `four-channel-more-negatives`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-negatives` | day 1 → day 2 |
-//! | `own-link-more-data` | as `own-link` | the same as `four-channel-more-data` | day 1 → day 2 |
+//! | `own-link-more-data` | as `four-channel-more-data`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-data` | day 1 → day 2 |
 //! | `own-cancel-more-data` | as `own-link-more-data`, with the own link's standing wave fitted and removed from the sound channels (`--own-cancel`) | the same as `four-channel-more-data` | day 1 → day 2 |
 //! | `four-channel-most-data` | as `four-channel-long` | the same as `four-channel-more-data`, with a fourth session of approaches on day 1 (three times the day's approaches in all) | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
@@ -272,7 +271,7 @@ const fn day1(
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 17] = [
+const RUNS: [Run; 16] = [
     day1("four-channel", &[], MOVING, MOVING),
     Run {
         train_day: "2",
@@ -314,12 +313,6 @@ const RUNS: [Run; 17] = [
         MOVING,
     ),
     day1("four-channel-more-data", LONG, MORE_DATA, MOVING),
-    day1(
-        "own-link",
-        OWN,
-        &["moving", "static", "moving-negatives", "static-negatives"],
-        MOVING,
-    ),
     day1("own-link-more-data", OWN, MORE_DATA, MOVING),
     day1("four-channel-most-data", LONG, MOST_DATA, MOVING),
     day1("own-cancel-more-data", OWN_CANCEL, MORE_DATA, MOVING),
