@@ -18,6 +18,8 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+mod common;
+
 const BIN: &str = env!("CARGO_BIN_EXE_aurasense");
 const FS: u32 = 96_000;
 
@@ -161,26 +163,10 @@ fn fixture() -> &'static Fixture {
             "2",
             "--no-progress",
         ]);
-        run(&[
-            "train",
-            "--data",
-            &s(&data),
-            "--out",
-            &s(&model),
-            "--channels",
-            "4",
-            "--layers",
-            "3",
-            "--steps",
-            "4",
-            "--epochs",
-            "2",
-            "--batch",
-            "4",
-            "--val-fraction",
-            "0.34",
-            "--no-progress",
-        ]);
+        let (data_s, model_s) = (s(&data), s(&model));
+        let mut train = vec!["train", "--data", &data_s, "--out", &model_s];
+        train.extend_from_slice(common::TINY_CNN);
+        run(&train);
         let sweep = dir.join("sweep");
         let noise = dir.join("noise");
         run(&[

@@ -101,13 +101,6 @@ impl OwnTrack {
         let w = (t_s - t[i]) / (t[i + 1] - t[i]);
         d[i] + w * (d[i + 1] - d[i])
     }
-
-    /// The clearance at every input sample of a recording of `len` samples at
-    /// `sample_rate` (sample `n` at `n / sample_rate` s).
-    pub fn series(&mut self, len: usize, sample_rate: u32) -> Vec<f64> {
-        let fs = f64::from(sample_rate);
-        (0..len).map(|n| self.at(n as f64 / fs)).collect()
-    }
 }
 
 impl OwnClearance for OwnTrack {

@@ -31,7 +31,7 @@ use lsw_nn::{
     split_validation, CnnConfig, Device, Feature, FeatureSeries, LabeledSequence, LrSchedule,
     Normalisation, Preset, TrainConfig, Trainer,
 };
-use lsw_runtime::{DetectorInfo, Model, PipelineConfig, ThresholdSource};
+use lsw_runtime::{DetectorInfo, Model, OwnClearance, PipelineConfig, ThresholdSource};
 
 use crate::data::{self, Rec};
 use crate::util;
@@ -410,23 +410,23 @@ pub(crate) fn analytic(rec: &Rec, fe: &FrontEndConfig) -> Result<(Vec<Complex32>
 
 /// The feature series of front-end outputs `z` (the first is output `first`), with
 /// the recording's own-link clearance when the network takes it (output `i` is input
-/// sample `i + origin`, at `(i + origin) / fs` s).
+/// sample `i + origin`).
 fn features(
     rec: &Rec,
     cfg: &CnnConfig,
     z: &[Complex32],
     first: usize,
-    fs: f64,
     origin: i64,
 ) -> Result<FeatureSeries> {
     if !cfg.needs_own() {
         return Ok(FeatureSeries::from_analytic(cfg, z)?);
     }
-    let mut own = data::own_track(rec)?;
-    let start = first as i64 + origin;
-    let d: Vec<f64> = (0..z.len())
-        .map(|i| own.at((start + i as i64) as f64 / fs))
-        .collect();
+    // on the recorder's clock, as the pipeline asks its own-link source
+    let mut d = vec![0.0; z.len()];
+    data::own_track(rec)?
+        .fill(first as i64 + origin, rec.meta.sample_rate, &mut d)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("recording {}: own-link clearance", rec.meta.id))?;
     Ok(FeatureSeries::from_analytic_and_own(cfg, z, &d)?)
 }
 
@@ -456,7 +456,7 @@ fn sequence(
             }
             let (a, b) = (a as usize, b as usize);
             let lo = a - (cfg.context - cfg.window);
-            let series = Arc::new(features(rec, cfg, &z[lo..b], lo, fs, origin)?);
+            let series = Arc::new(features(rec, cfg, &z[lo..b], lo, origin)?);
             Ok(LabeledSequence {
                 series,
                 class: Class::Positive,
@@ -465,7 +465,7 @@ fn sequence(
         }
         None => {
             let seq = LabeledSequence::whole(
-                Arc::new(features(rec, cfg, &z, 0, fs, origin)?),
+                Arc::new(features(rec, cfg, &z, 0, origin)?),
                 Class::Negative,
             );
             if seq.starts(cfg).is_empty() {
