@@ -14,7 +14,9 @@
 //! recording session of obstacle-free runs on day 1 (`simulate --session 1 --trials 0`:
 //! 288 of the moving-arm kind, 60 of the static-object kind) and a third session of
 //! approaches alone on day 1 (`simulate --session 2 --days 1 --negatives 0`: 576 and
-//! 60), and a fourth (`--session 3`, the same sizes). It then trains on the
+//! 60), and a fourth (`--session 3`, the same sizes), and a fifth session of
+//! obstacle-free runs of the static-object kind alone (`--session 4 --trials 0
+//! --negatives 480`: 240 of the repeatable trajectory, 240 random). It then trains on the
 //! training day and evaluates on the held-out day through the streaming pipeline, for
 //! each of these runs:
 //!
@@ -32,6 +34,10 @@
 //! | `own-link-more-data` | as `four-channel-more-data`, with the arm's own-link clearance beside the sound (`own`, `own_cos`, `own_sin`: from each recording's joint-state track through the simulated arm's geometry), against self-detection | the same as `four-channel-more-data` | day 1 → day 2 |
 //! | `own-cancel-more-data` | as `own-link-more-data`, with the own link's standing wave fitted and removed from the sound channels (`--own-cancel`) | the same as `four-channel-more-data` | day 1 → day 2 |
 //! | `four-channel-most-data` | as `four-channel-long` | the same as `four-channel-more-data`, with a fourth session of approaches on day 1 (three times the day's approaches in all) | day 1 → day 2 |
+//! | `four-channel-balanced` | as `four-channel-long`, up to 100 epochs, patience 25 | the same as `four-channel-most-data`, with the fifth session's 480 obstacle-free runs of the static-object kind, so that the trajectory all its static-object approaches share is seen without the box as often | day 1 → day 2 |
+//! | `own-cancel-balanced` | as `own-cancel-more-data`, up to 100 epochs, patience 25 | the same as `four-channel-balanced` | day 1 → day 2 |
+//! | `four-channel-balanced-tnr` | the model of `four-channel-balanced`, its threshold chosen again on its day-1 validation recordings as the lowest with TNR ≥ 99.5 % (`aurasense threshold --tnr 0.995`) | the same | day 1 → day 2 |
+//! | `own-cancel-balanced-tnr` | the same for `own-cancel-balanced` | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -110,8 +116,10 @@ const SESSION_1_DAY_1: &[&str] = &["--session", "1", "--trials", "0", "--days", 
 const SESSION_2_DAY_1: &[&str] = &["--session", "2", "--days", "1"];
 /// Approaches alone, of a fourth session on day 1.
 const SESSION_3_DAY_1: &[&str] = &["--session", "3", "--days", "1"];
+/// Obstacle-free recordings alone, of a fifth session on day 1.
+const SESSION_4_DAY_1: &[&str] = &["--session", "4", "--trials", "0", "--days", "1"];
 
-const DATA: [Data; 9] = [
+const DATA: [Data; 10] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -181,6 +189,17 @@ const DATA: [Data; 9] = [
         flags: SESSION_3_DAY_1,
         negatives: Some("0"),
     },
+    // Session 4: obstacle-free runs of the static-object kind alone on day 1 (240 of
+    // the repeatable trajectory, 240 random), so the trajectory the approaches of
+    // sessions 0, 2 and 3 share is seen without the box as well.
+    Data {
+        key: "static-negatives-4",
+        dir: "data-static-negatives-4",
+        scenario: "field-moving-arm-static-object",
+        trials: None,
+        flags: SESSION_4_DAY_1,
+        negatives: Some("480"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -202,11 +221,18 @@ struct Run {
     /// Evaluate the model of this earlier run (the same flags and training data) on
     /// `test` instead of training one of its own.
     model_of: Option<&'static str>,
+    /// With `model_of`: a copy of that model whose threshold `aurasense threshold
+    /// --tnr` chooses again on its validation recordings (`train`'s data, day 1).
+    threshold_tnr: Option<&'static str>,
 }
 
 const MOVING: &[&str] = &["moving", "static"];
 const STATIC_ARM: &[&str] = &["static-arm"];
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
+/// [`LONG`] for up to 100 epochs with patience 25: on the balanced data the
+/// validation loss is noisier, and patience 10 stopped at epoch 26 (best 16) while it
+/// was still falling.
+const LONGER: &[&str] = &["--epochs", "100", "--patience", "25", "--cosine", "0.05"];
 const SVM: &[&str] = &["--classifier", "svm"];
 /// Day 1 with a second session of obstacle-free runs and a third of approaches.
 const MORE_DATA: &[&str] = &[
@@ -216,6 +242,30 @@ const MORE_DATA: &[&str] = &[
     "static-negatives",
     "moving-positives",
     "static-positives",
+];
+/// [`OWN_CANCEL`] with [`LONGER`]'s schedule.
+const OWN_CANCEL_LONGER: &[&str] = &[
+    "--features",
+    "envelope,phase,context,context_phase,own,own_cos,own_sin",
+    "--own-cancel",
+    "--epochs",
+    "100",
+    "--patience",
+    "25",
+    "--cosine",
+    "0.05",
+];
+/// [`MOST_DATA`] with a fifth session of obstacle-free runs of the static-object kind.
+const BALANCED: &[&str] = &[
+    "moving",
+    "static",
+    "moving-negatives",
+    "static-negatives",
+    "moving-positives",
+    "static-positives",
+    "moving-positives-3",
+    "static-positives-3",
+    "static-negatives-4",
 ];
 /// [`OWN`] with the own link's standing wave cancelled in the sound channels.
 const OWN_CANCEL: &[&str] = &[
@@ -267,11 +317,22 @@ const fn day1(
         train_day: "1",
         test_day: "2",
         model_of: None,
+        threshold_tnr: None,
+    }
+}
+
+/// The model of the day 1 → 2 run `of` at the lowest threshold with a validation TNR
+/// of at least `tnr` (a false-stop budget chosen on day 1).
+const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run {
+    Run {
+        model_of: Some(of),
+        threshold_tnr: Some(tnr),
+        ..day1(name, &[], &[], MOVING)
     }
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 16] = [
+const RUNS: [Run; 20] = [
     day1("four-channel", &[], MOVING, MOVING),
     Run {
         train_day: "2",
@@ -316,6 +377,14 @@ const RUNS: [Run; 16] = [
     day1("own-link-more-data", OWN, MORE_DATA, MOVING),
     day1("four-channel-most-data", LONG, MOST_DATA, MOVING),
     day1("own-cancel-more-data", OWN_CANCEL, MORE_DATA, MOVING),
+    day1("four-channel-balanced", LONGER, BALANCED, MOVING),
+    day1("own-cancel-balanced", OWN_CANCEL_LONGER, BALANCED, MOVING),
+    tnr_of(
+        "four-channel-balanced-tnr",
+        "four-channel-balanced",
+        "0.995",
+    ),
+    tnr_of("own-cancel-balanced-tnr", "own-cancel-balanced", "0.995"),
     day1("static-arm", &[], STATIC_ARM, STATIC_ARM),
     day1("svm-static-arm", SVM, STATIC_ARM, STATIC_ARM),
     day1("svm-static-object", SVM, &["static"], &["static"]),
@@ -387,12 +456,31 @@ fn run(o: Opts) -> Result<()> {
         {
             continue;
         }
-        let train_data = datasets(&o, &mut made, r.train)?;
+        // a run on an earlier run's model trains (when it must) as that run does
+        let base = r
+            .model_of
+            .and_then(|n| RUNS.iter().find(|x| x.name == n))
+            .unwrap_or(r);
+        let train_data = datasets(&o, &mut made, base.train)?;
         let test_data = datasets(&o, &mut made, r.test)?;
         let (name, train_day, test_day) = (r.name, r.train_day, r.test_day);
         println!("\n## {name}: train day {train_day}, test day {test_day}");
-        let model = o.out.join(format!("model-{}", r.model_of.unwrap_or(name)));
+        let mut model = o.out.join(format!("model-{}", r.model_of.unwrap_or(name)));
         let t0 = Instant::now();
+        if let (Some(of), Some(tnr)) = (r.model_of, r.threshold_tnr) {
+            let own = o.out.join(format!("model-{name}"));
+            if !(o.reuse && own.join("detector.json").is_file()) {
+                study::copy_model(&model, &own).with_context(|| format!("model of {of}"))?;
+                let mut args: Vec<String> = vec!["threshold".into()];
+                for d in &train_data {
+                    args.extend(["--data".into(), s(d)]);
+                }
+                args.extend(["--model".into(), s(&own), "--tnr".into(), tnr.into()]);
+                args.push("--no-progress".into());
+                aurasense(&args)?;
+            }
+            model = own;
+        }
         let trained = ["detector.json", "svm.json"]
             .iter()
             .any(|f| model.join(f).is_file());
@@ -414,7 +502,7 @@ fn run(o: Opts) -> Result<()> {
                 .iter()
                 .map(|x| x.to_string()),
             );
-            args.extend(r.flags.iter().map(|x| x.to_string()));
+            args.extend(base.flags.iter().map(|x| x.to_string()));
             aurasense(&args)?;
         }
         let train_s = t0.elapsed().as_secs_f64();

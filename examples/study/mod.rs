@@ -93,6 +93,22 @@ pub fn aurasense(args: &[String]) -> Result<()> {
 }
 
 /// A path as an argument.
+/// Copies the model folder `from` (its files) to `to`, replacing it whole: into a
+/// temporary sibling first, then renamed.
+pub fn copy_model(from: &Path, to: &Path) -> Result<()> {
+    let tmp = aurasense_cli::util::sibling(to, "tmp");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+    for e in std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))? {
+        let e = e?;
+        if e.file_type()?.is_file() {
+            std::fs::copy(e.path(), tmp.join(e.file_name()))
+                .with_context(|| format!("cannot copy {}", e.path().display()))?;
+        }
+    }
+    aurasense_cli::util::replace_dir(&tmp, to, "model folder")
+}
+
 pub fn s(p: &Path) -> String {
     p.to_string_lossy().into_owned()
 }

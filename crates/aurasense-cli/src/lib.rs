@@ -63,6 +63,9 @@ pub enum Command {
     Bench(cmd::bench::Args),
     /// Calibrate a model's int8 path on recordings (writes its int8.json).
     Quantize(cmd::quantize::Args),
+    /// Choose a trained model's detector threshold again on its validation recordings
+    /// (the knee, or the lowest with a given TNR), without training.
+    Threshold(cmd::threshold::Args),
 }
 
 /// Runs one parsed subcommand.
@@ -82,6 +85,7 @@ pub fn execute(command: Command) -> anyhow::Result<()> {
         Command::Record(a) => cmd::record::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Quantize(a) => cmd::quantize::run(a),
+        Command::Threshold(a) => cmd::threshold::run(a),
     }
 }
 

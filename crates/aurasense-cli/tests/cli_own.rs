@@ -6,7 +6,6 @@
 //! refused with a clear message.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use lsw_hw::Dataset;
@@ -14,28 +13,22 @@ use lsw_runtime::{offline, Model, OwnTrack, PipelineConfig};
 use lsw_sim::arm::SelfGeometry;
 
 mod common;
-use common::{run, s};
-struct Fixture {
-    dir: PathBuf,
-    data: PathBuf,
-    model: PathBuf,
-}
-
+use common::{run, s, TinyStudy};
 const OWN_FEATURES: &str = "envelope,phase,context,context_phase,own,own_cos,own_sin";
 
 /// A tiny static-object study (the repeatable trajectory folds the wrist towards the
 /// link) and a tiny network with own-link inputs trained on its day 1, once.
-fn fixture() -> &'static Fixture {
-    static F: OnceLock<Fixture> = OnceLock::new();
+fn fixture() -> &'static TinyStudy {
+    static F: OnceLock<TinyStudy> = OnceLock::new();
     F.get_or_init(|| {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli_own");
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let data = dir.join("data");
-        let model = dir.join("model");
-        common::simulate(&data, "field-moving-arm-static-object", 3, 3, 2);
-        common::train_tiny(&data, &model, &["--features", OWN_FEATURES, "--own-cancel"]);
-        Fixture { dir, data, model }
+        common::tiny_study(
+            "cli_own",
+            "field-moving-arm-static-object",
+            3,
+            3,
+            2,
+            &["--features", OWN_FEATURES, "--own-cancel"],
+        )
     })
 }
 

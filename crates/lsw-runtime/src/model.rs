@@ -50,6 +50,9 @@ pub enum ThresholdSource {
     /// The knee (closest point to (0, 1)) of the ROC of the 0.3 s datapoints of the
     /// training day's validation recordings: chosen without the test day.
     ValidationKnee,
+    /// The lowest threshold at which the training day's validation datapoints reach a
+    /// target TNR (a false-stop budget): chosen without the test day.
+    ValidationTnr,
     /// The paper's 0.717.
     Paper,
     /// Set by hand.

@@ -11,5 +11,6 @@ pub mod run;
 pub mod score;
 pub mod simulate;
 pub mod svm;
+pub mod threshold;
 pub mod train;
 mod wav_common;

@@ -256,6 +256,7 @@ fn cnn_only_flags(a: &train::Args) -> Result<Vec<&'static str>> {
     flag(a.channels.is_some(), "--channels");
     flag(a.layers.is_some(), "--layers");
     flag(a.val_fraction != d.val_fraction, "--val-fraction");
+    flag(a.threshold_tnr.is_some(), "--threshold-tnr");
     Ok(given)
 }
 

@@ -6,7 +6,9 @@
 //! window of an obstacle-free recording. A seeded share of each class's recordings
 //! (`--val-fraction`, whole recordings) is held out for early stopping and for the
 //! detector threshold: the knee of the ROC of their 0.3 s datapoints, computed through
-//! the streaming pipeline, so the test day is never used to choose anything.
+//! the streaming pipeline, so the test day is never used to choose anything; with
+//! `--threshold-tnr T`, the lowest threshold at which those datapoints' TNR is at
+//! least `T` instead (`aurasense threshold` chooses again later, without training).
 //!
 //! The model folder holds the checkpoint (`model.safetensors`, `config.json` with the
 //! front end, `training.json`), `detector.json` (threshold and its origin),
@@ -143,6 +145,11 @@ pub struct Args {
     /// Convolution layers, 1..=12 (7, the paper's).
     #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub layers: Option<usize>,
+    /// Choose the detector threshold as the lowest at which the validation recordings'
+    /// 0.3 s datapoints reach this TNR, (0, 1] (a false-stop budget), instead of the
+    /// knee of their ROC.
+    #[arg(long, value_name = "TNR")]
+    pub threshold_tnr: Option<f64>,
     /// Share of each class's training-day recordings held out for validation and the
     /// threshold, [0, 1).
     #[arg(long, default_value_t = 0.2)]
@@ -507,13 +514,53 @@ fn calibrate_watchdog(
     Ok((cal.finish().context("watchdog calibration")?, used))
 }
 
-/// The knee of the ROC of the validation recordings' 0.3 s datapoints, through the
-/// streaming pipeline; `None` when a class is missing.
-fn validation_threshold(
+/// How the detector threshold is chosen on the validation recordings' datapoints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ThresholdRule {
+    /// The knee of their ROC (closest point to (0, 1)): the default.
+    Knee,
+    /// The lowest threshold at which their TNR is at least this (a false-stop budget).
+    Tnr(f64),
+}
+
+impl ThresholdRule {
+    /// The rule of `--threshold-tnr` (`None`: the knee), checked: a TNR in (0, 1].
+    ///
+    /// # Errors
+    /// A TNR that is not finite or outside (0, 1].
+    pub fn from_flag(flag: &str, tnr: Option<f64>) -> Result<Self> {
+        match tnr {
+            None => Ok(Self::Knee),
+            Some(t) if t.is_finite() && t > 0.0 && t <= 1.0 => Ok(Self::Tnr(t)),
+            Some(t) => bail!("{flag} {t}: must be above 0 and at most 1"),
+        }
+    }
+}
+
+/// A threshold chosen on validation recordings: the value, its origin for
+/// `detector.json`, and the summary for `report.json`.
+#[derive(Debug, Clone)]
+pub struct ChosenThreshold {
+    /// The threshold, in [0, 1].
+    pub threshold: f64,
+    /// Where it came from.
+    pub source: ThresholdSource,
+    /// The choice and the validation ROC's figures at it (`report.json`'s `threshold`).
+    pub info: serde_json::Value,
+}
+
+/// The threshold `rule` chooses on the ROC of the validation recordings' 0.3 s
+/// datapoints, scored through the streaming pipeline; `None` when a class is missing.
+///
+/// # Errors
+/// Unreadable recordings, a pipeline error, and for [`ThresholdRule::Tnr`] a TNR that
+/// no threshold reaches (the highest-scoring datapoints are obstacle-free).
+pub fn validation_threshold(
     model: &Model,
     val: &[Rec],
     threads: usize,
-) -> Result<Option<(f64, serde_json::Value)>> {
+    rule: ThresholdRule,
+) -> Result<Option<ChosenThreshold>> {
     if !(val.iter().any(|r| r.meta.is_positive()) && val.iter().any(|r| !r.meta.is_positive())) {
         return Ok(None);
     }
@@ -545,18 +592,40 @@ fn validation_threshold(
     let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
     let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
     let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
-    let knee = roc.knee()?;
-    let info = serde_json::json!({
-        "method": "knee of the validation recordings' 0.3 s datapoint ROC",
-        "threshold": knee.threshold,
-        "tpr": knee.tpr,
-        "tnr": knee.tnr,
+    let (choice, method, source) = match rule {
+        ThresholdRule::Knee => (
+            roc.knee()?,
+            "knee of the validation recordings' 0.3 s datapoint ROC".to_string(),
+            ThresholdSource::ValidationKnee,
+        ),
+        ThresholdRule::Tnr(t) => (
+            roc.lowest_threshold_for_tnr(t).with_context(|| {
+                format!("no threshold reaches TNR {t} on the validation recordings' datapoints")
+            })?,
+            format!(
+                "lowest threshold with TNR >= {t} on the validation recordings' 0.3 s datapoints"
+            ),
+            ThresholdSource::ValidationTnr,
+        ),
+    };
+    let mut info = serde_json::json!({
+        "method": method,
+        "threshold": choice.threshold,
+        "tpr": choice.tpr,
+        "tnr": choice.tnr,
         "auc": roc.auc(),
         "n_positive": labels.iter().filter(|&&l| l).count(),
         "n_negative": labels.iter().filter(|&&l| !l).count(),
     });
-    // A knee at +inf (nothing positive) would never stop: keep thresholds in [0, 1].
-    Ok(Some((knee.threshold.clamp(0.0, 1.0), info)))
+    if let ThresholdRule::Tnr(t) = rule {
+        info["tnr_target"] = serde_json::json!(t);
+    }
+    // A threshold at +inf (nothing positive) would never stop: keep it in [0, 1].
+    Ok(Some(ChosenThreshold {
+        threshold: choice.threshold.clamp(0.0, 1.0),
+        source,
+        info,
+    }))
 }
 
 /// Runs `aurasense train`.
@@ -566,6 +635,7 @@ pub fn run(a: Args) -> Result<()> {
         return super::svm::train(&a, threads);
     }
     check_flags(&a)?;
+    let rule = ThresholdRule::from_flag("--threshold-tnr", a.threshold_tnr)?;
     check_out(&a)?;
     lsw_nn::set_cpu_threads(threads);
     let t0 = Instant::now();
@@ -628,11 +698,8 @@ pub fn run(a: Args) -> Result<()> {
     let meta = trainer.meta().clone();
     let cnn = trainer.into_model();
     let model = Model::new(cnn.weights()?, DetectorInfo::default())?;
-    let (model, threshold_info) = match validation_threshold(&model, &val_recs, threads)? {
-        Some((t, info)) => (
-            model.with_threshold(t, ThresholdSource::ValidationKnee)?,
-            info,
-        ),
+    let (model, threshold_info) = match validation_threshold(&model, &val_recs, threads, rule)? {
+        Some(c) => (model.with_threshold(c.threshold, c.source)?, c.info),
         None => {
             eprintln!(
                 "train: the validation set lacks a class; keeping the paper's threshold {}",

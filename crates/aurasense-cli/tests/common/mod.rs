@@ -1,7 +1,7 @@
 //! Helpers the command-line tests share: running the binary, its output, CSVs.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The `aurasense` binary of this build.
@@ -98,4 +98,34 @@ pub fn eval(data: &Path, model: &Path, extra: &[&str]) -> String {
     args.extend_from_slice(extra);
     args.push("--no-progress");
     ok(&args)
+}
+
+/// A tiny simulated study and a tiny network trained on its day 1, in a fresh folder.
+pub struct TinyStudy {
+    /// The folder holding both.
+    pub dir: PathBuf,
+    /// The dataset.
+    pub data: PathBuf,
+    /// The model folder.
+    pub model: PathBuf,
+}
+
+/// Simulates `scenario` (`seed`, `trials`, `negatives`) into `CARGO_TARGET_TMPDIR/NAME/data`
+/// and trains [`TINY_CNN`] (with `extra` flags) on it into `.../model`.
+pub fn tiny_study(
+    name: &str,
+    scenario: &str,
+    seed: u64,
+    trials: u32,
+    negatives: u32,
+    extra: &[&str],
+) -> TinyStudy {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = dir.join("data");
+    let model = dir.join("model");
+    simulate(&data, scenario, seed, trials, negatives);
+    train_tiny(&data, &model, extra);
+    TinyStudy { dir, data, model }
 }

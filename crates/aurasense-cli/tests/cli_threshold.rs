@@ -1,0 +1,268 @@
+//! The detector threshold chosen on the training day's validation recordings, by rule:
+//! `train --threshold-tnr T` and `aurasense threshold [--tnr T]` against an independent
+//! recomputation from `eval --decisions-out` on the same recordings (the lowest
+//! datapoint score at which the obstacle-free datapoints' TNR is at least `T`), and
+//! every refusal with its message.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+mod common;
+use common::{run, s, TinyStudy};
+
+/// A tiny moving-arm static-object study and a tiny network trained on its day 1, once.
+fn fixture() -> &'static TinyStudy {
+    static F: OnceLock<TinyStudy> = OnceLock::new();
+    F.get_or_init(|| {
+        common::tiny_study(
+            "cli_threshold",
+            "field-moving-arm-static-object",
+            5,
+            3,
+            4,
+            &[],
+        )
+    })
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// A copy of the fixture's model folder.
+fn copy_model(name: &str) -> PathBuf {
+    let f = fixture();
+    let to = f.dir.join(name);
+    let _ = std::fs::remove_dir_all(&to);
+    std::fs::create_dir_all(&to).unwrap();
+    for e in std::fs::read_dir(&f.model).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
+    }
+    to
+}
+
+/// A failing command: exit code 1 and its stderr.
+fn fails(args: &[&str]) -> String {
+    let out = run(args);
+    assert_eq!(out.status.code(), Some(1), "{args:?} should fail with 1");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+/// The validation recordings' datapoints, independently: `eval --decisions-out` on the
+/// training day, kept to the recordings `report.json` lists.
+fn validation_datapoints(model: &Path) -> Vec<(f64, bool)> {
+    let f = fixture();
+    let report = json(&model.join("report.json"));
+    let names: Vec<String> = report["validation_recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        // one dataset: `0/ID`; eval names a recording of a single dataset by its id
+        .map(|v| v.as_str().unwrap().trim_start_matches("0/").to_string())
+        .collect();
+    assert!(!names.is_empty());
+    let decisions = f.dir.join(format!(
+        "decisions-{}.csv",
+        model.file_name().unwrap().to_str().unwrap()
+    ));
+    common::eval(
+        &f.data,
+        model,
+        &["--days", "1", "--decisions-out", &s(&decisions)],
+    );
+    let (header, rows) = common::csv(&decisions);
+    assert!(header.starts_with("recording,object,motion,label,start_s,end_s,mean_score"));
+    let points: Vec<(f64, bool)> = rows
+        .iter()
+        .filter(|r| names.contains(&r[0]))
+        .map(|r| (r[6].parse().unwrap(), r[3] == "1"))
+        .collect();
+    let seen: std::collections::BTreeSet<&String> = rows
+        .iter()
+        .map(|r| &r[0])
+        .filter(|n| names.contains(n))
+        .collect();
+    assert_eq!(seen.len(), names.len(), "every validation recording scored");
+    assert!(points.iter().any(|p| p.1) && points.iter().any(|p| !p.1));
+    points
+}
+
+/// The lowest datapoint score `t` with `#(negatives scoring below t) / #negatives >= target`
+/// (a datapoint is positive when its score is at least the threshold).
+fn lowest_for_tnr(points: &[(f64, bool)], target: f64) -> Option<f64> {
+    let negatives: Vec<f64> = points.iter().filter(|p| !p.1).map(|p| p.0).collect();
+    let mut candidates: Vec<f64> = points.iter().map(|p| p.0).collect();
+    candidates.sort_by(f64::total_cmp);
+    candidates.into_iter().find(|&t| {
+        let below = negatives.iter().filter(|&&x| x < t).count();
+        below as f64 / negatives.len() as f64 >= target - 1e-12
+    })
+}
+
+#[test]
+fn threshold_chooses_on_the_validation_recordings_by_rule() {
+    let f = fixture();
+    let trained = json(&f.model.join("detector.json"));
+    assert_eq!(trained["threshold_source"], "validation_knee");
+    let knee = trained["detector"]["threshold"].as_f64().unwrap();
+    let points = validation_datapoints(&f.model);
+    let mut chosen = 0;
+    for (i, target) in [0.5, 0.9, 1.0].into_iter().enumerate() {
+        let m = copy_model(&format!("tnr-{i}"));
+        let args = [
+            "threshold",
+            "--model",
+            &s(&m),
+            "--data",
+            &s(&f.data),
+            "--tnr",
+            &target.to_string(),
+            "--json",
+            "--no-progress",
+        ];
+        match lowest_for_tnr(&points, target) {
+            Some(want) => {
+                let out: serde_json::Value = serde_json::from_str(&common::ok(&args)).unwrap();
+                let det = json(&m.join("detector.json"));
+                assert_eq!(det["threshold_source"], "validation_tnr");
+                let got = det["detector"]["threshold"].as_f64().unwrap();
+                assert!((got - want).abs() < 1e-9, "TNR {target}: {got} vs {want}");
+                assert!(out["tnr"].as_f64().unwrap() >= target - 1e-12, "{out}");
+                assert_eq!(out["previous_threshold"].as_f64().unwrap(), knee);
+                let report = json(&m.join("report.json"));
+                assert_eq!(report["threshold"]["tnr_target"].as_f64(), Some(target));
+                assert_eq!(report["threshold"]["threshold"].as_f64(), Some(got));
+                // the rest of the report and the weights are kept
+                assert_eq!(
+                    report["epochs"],
+                    json(&f.model.join("report.json"))["epochs"]
+                );
+                assert_eq!(
+                    std::fs::read(m.join("model.safetensors")).unwrap(),
+                    std::fs::read(f.model.join("model.safetensors")).unwrap()
+                );
+                // and eval takes the new threshold as the model's own
+                let v: serde_json::Value =
+                    serde_json::from_str(&common::eval(&f.data, &m, &["--json"])).unwrap();
+                assert_eq!(v["threshold"].as_f64(), Some(got));
+                chosen += 1;
+            }
+            None => {
+                let err = fails(&args);
+                assert!(err.contains("no threshold reaches TNR"), "{err}");
+                assert_eq!(
+                    json(&m.join("detector.json")),
+                    trained,
+                    "a failed choice leaves the model as it was"
+                );
+            }
+        }
+    }
+    // TNR 0.5 is always reachable with two obstacle-free datapoints or more
+    assert!(chosen >= 1);
+    // without --tnr: the knee again, exactly as train chose it
+    let m = copy_model("knee");
+    common::ok(&[
+        "threshold",
+        "--model",
+        &s(&m),
+        "--data",
+        &s(&f.data),
+        "--no-progress",
+    ]);
+    assert_eq!(json(&m.join("detector.json")), trained);
+}
+
+#[test]
+fn train_with_a_tnr_target_chooses_as_the_threshold_command_does() {
+    let f = fixture();
+    let m = f.dir.join("trained-tnr");
+    common::train_tiny(&f.data, &m, &["--threshold-tnr", "0.5"]);
+    let det = json(&m.join("detector.json"));
+    assert_eq!(det["threshold_source"], "validation_tnr");
+    // training is deterministic: the same weights as the fixture's
+    assert_eq!(
+        std::fs::read(m.join("model.safetensors")).unwrap(),
+        std::fs::read(f.model.join("model.safetensors")).unwrap()
+    );
+    let want = lowest_for_tnr(&validation_datapoints(&f.model), 0.5).unwrap();
+    let got = det["detector"]["threshold"].as_f64().unwrap();
+    assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+}
+
+#[test]
+fn bad_targets_and_other_data_are_refused() {
+    let f = fixture();
+    let m = copy_model("refused");
+    let base = ["threshold", "--model", &s(&m), "--data", &s(&f.data)];
+    for bad in ["0", "1.5", "NaN", "-0.2"] {
+        let flag = format!("--tnr={bad}");
+        let mut args = base.to_vec();
+        args.push(&flag);
+        let err = fails(&args);
+        assert!(err.contains("--tnr") && err.contains("at most 1"), "{err}");
+    }
+    let err = fails(&[
+        "train",
+        "--data",
+        &s(&f.data),
+        "--out",
+        &s(&f.dir.join("never")),
+        "--threshold-tnr",
+        "2",
+    ]);
+    assert!(err.contains("--threshold-tnr 2"), "{err}");
+    assert!(!f.dir.join("never").exists());
+    // the folders must be the ones it was trained on
+    let err = fails(&[
+        "threshold",
+        "--model",
+        &s(&m),
+        "--data",
+        &s(&f.data),
+        "--data",
+        &s(&f.data),
+    ]);
+    assert!(
+        err.contains("2 folders given, the model was trained on 1"),
+        "{err}"
+    );
+    // another dataset (of the same scenario: the same recording ids) is refused by folder
+    let other = f.dir.join("other");
+    let err = fails(&["threshold", "--model", &s(&m), "--data", &s(&other)]);
+    assert!(err.contains("the model was trained on"), "{err}");
+    // the same folder by another path is the same folder
+    let dotted = f.dir.join(".").join("data");
+    common::ok(&[
+        "threshold",
+        "--model",
+        &s(&m),
+        "--data",
+        &s(&dotted),
+        "--no-progress",
+    ]);
+    // a validation recording gone from the folder
+    let report = json(&m.join("report.json"));
+    let mut edited = report.clone();
+    edited["validation_recordings"]
+        .as_array_mut()
+        .unwrap()
+        .push("0/no-such-recording".into());
+    std::fs::write(m.join("report.json"), edited.to_string()).unwrap();
+    let err = fails(&base);
+    assert!(
+        err.contains("validation recording 0/no-such-recording is not in the --data folders"),
+        "{err}"
+    );
+    std::fs::write(m.join("report.json"), report.to_string()).unwrap();
+    // a folder without the training report
+    std::fs::remove_file(m.join("report.json")).unwrap();
+    let err = fails(&base);
+    assert!(err.contains("report.json"), "{err}");
+    assert_eq!(
+        json(&m.join("detector.json")),
+        json(&f.model.join("detector.json"))
+    );
+}
