@@ -213,8 +213,10 @@ const DATA: [Data; 10] = [
 /// One run: extra `train` flags, the datasets it trains and tests on, the days.
 struct Run {
     name: &'static str,
-    flags: &'static [&'static str],
-    train: &'static [&'static str],
+    /// The `train` flags, in parts joined in order.
+    flags: &'static [&'static [&'static str]],
+    /// The training datasets' keys, in parts joined in order.
+    train: &'static [&'static [&'static str]],
     test: &'static [&'static str],
     train_day: &'static str,
     test_day: &'static str,
@@ -228,85 +230,40 @@ struct Run {
 
 const MOVING: &[&str] = &["moving", "static"];
 const STATIC_ARM: &[&str] = &["static-arm"];
+/// Day 1 with the second session's obstacle-free runs.
+const MORE_NEGATIVES: &[&str] = &["moving", "static", "moving-negatives", "static-negatives"];
+/// The third session's approaches.
+const SESSION_2: &[&str] = &["moving-positives", "static-positives"];
+/// The fourth session's approaches.
+const SESSION_3: &[&str] = &["moving-positives-3", "static-positives-3"];
+/// The fifth session's obstacle-free runs of the static-object kind.
+const SESSION_4: &[&str] = &["static-negatives-4"];
+/// Day 1 with a second session of obstacle-free runs and a third of approaches.
+const MORE_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2];
+/// [`MORE_DATA`] with a fourth session of approaches on day 1.
+const MOST_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3];
+/// [`MOST_DATA`] with a fifth session of obstacle-free runs of the static-object kind.
+const BALANCED: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3, SESSION_4];
+
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
 /// [`LONG`] for up to 100 epochs with patience 25: on the balanced data the
 /// validation loss is noisier, and patience 10 stopped at epoch 26 (best 16) while it
 /// was still falling.
 const LONGER: &[&str] = &["--epochs", "100", "--patience", "25", "--cosine", "0.05"];
 const SVM: &[&str] = &["--classifier", "svm"];
-/// Day 1 with a second session of obstacle-free runs and a third of approaches.
-const MORE_DATA: &[&str] = &[
-    "moving",
-    "static",
-    "moving-negatives",
-    "static-negatives",
-    "moving-positives",
-    "static-positives",
-];
-/// [`OWN_CANCEL`] with [`LONGER`]'s schedule.
-const OWN_CANCEL_LONGER: &[&str] = &[
+/// The own-link channels beside the sound.
+const OWN_INPUTS: &[&str] = &[
     "--features",
     "envelope,phase,context,context_phase,own,own_cos,own_sin",
-    "--own-cancel",
-    "--epochs",
-    "100",
-    "--patience",
-    "25",
-    "--cosine",
-    "0.05",
 ];
-/// [`MOST_DATA`] with a fifth session of obstacle-free runs of the static-object kind.
-const BALANCED: &[&str] = &[
-    "moving",
-    "static",
-    "moving-negatives",
-    "static-negatives",
-    "moving-positives",
-    "static-positives",
-    "moving-positives-3",
-    "static-positives-3",
-    "static-negatives-4",
-];
-/// [`OWN`] with the own link's standing wave cancelled in the sound channels.
-const OWN_CANCEL: &[&str] = &[
-    "--features",
-    "envelope,phase,context,context_phase,own,own_cos,own_sin",
-    "--own-cancel",
-    "--epochs",
-    "80",
-    "--patience",
-    "10",
-    "--cosine",
-    "0.05",
-];
-/// [`MORE_DATA`] with a fourth session of approaches on day 1.
-const MOST_DATA: &[&str] = &[
-    "moving",
-    "static",
-    "moving-negatives",
-    "static-negatives",
-    "moving-positives",
-    "static-positives",
-    "moving-positives-3",
-    "static-positives-3",
-];
-/// `four-channel-long`'s schedule with the own-link channels beside the sound.
-const OWN: &[&str] = &[
-    "--features",
-    "envelope,phase,context,context_phase,own,own_cos,own_sin",
-    "--epochs",
-    "80",
-    "--patience",
-    "10",
-    "--cosine",
-    "0.05",
-];
+/// The own link's standing wave cancelled in the sound channels.
+const OWN_CANCEL: &[&str] = &["--own-cancel"];
 
 /// A run trained on day 1 and tested on day 2.
 const fn day1(
     name: &'static str,
-    flags: &'static [&'static str],
-    train: &'static [&'static str],
+    flags: &'static [&'static [&'static str]],
+    train: &'static [&'static [&'static str]],
     test: &'static [&'static str],
 ) -> Run {
     Run {
@@ -333,62 +290,63 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
 
 /// The runs, in this order (see the module docs).
 const RUNS: [Run; 20] = [
-    day1("four-channel", &[], MOVING, MOVING),
+    day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
         test_day: "1",
-        ..day1("four-channel-reversed", &[], MOVING, MOVING)
+        ..day1("four-channel-reversed", &[], &[MOVING], MOVING)
     },
-    day1("paper-inputs", &["--paper-inputs"], MOVING, MOVING),
+    day1("paper-inputs", &[&["--paper-inputs"]], &[MOVING], MOVING),
     day1(
         "analytic-parts",
-        &["--features", "real,imag", "--norm", "zscore"],
-        MOVING,
+        &[&["--features", "real,imag", "--norm", "zscore"]],
+        &[MOVING],
         MOVING,
     ),
-    day1("four-channel-long", LONG, MOVING, MOVING),
+    day1("four-channel-long", &[LONG], &[MOVING], MOVING),
     // the CNN of `four-channel` on the static-object experiment alone (beside its SVM)
     Run {
         model_of: Some("four-channel"),
-        ..day1("four-channel-static-object", &[], MOVING, &["static"])
+        ..day1("four-channel-static-object", &[], &[MOVING], &["static"])
     },
     day1(
         "four-channel-more-negatives",
-        LONG,
-        &["moving", "static", "moving-negatives", "static-negatives"],
+        &[LONG],
+        &[MORE_NEGATIVES],
         MOVING,
     ),
     day1(
         "wide-more-negatives",
-        &[
-            "--channels",
-            "64",
-            "--epochs",
-            "80",
-            "--patience",
-            "10",
-            "--cosine",
-            "0.05",
-        ],
-        &["moving", "static", "moving-negatives", "static-negatives"],
+        &[&["--channels", "64"], LONG],
+        &[MORE_NEGATIVES],
         MOVING,
     ),
-    day1("four-channel-more-data", LONG, MORE_DATA, MOVING),
-    day1("own-link-more-data", OWN, MORE_DATA, MOVING),
-    day1("four-channel-most-data", LONG, MOST_DATA, MOVING),
-    day1("own-cancel-more-data", OWN_CANCEL, MORE_DATA, MOVING),
-    day1("four-channel-balanced", LONGER, BALANCED, MOVING),
-    day1("own-cancel-balanced", OWN_CANCEL_LONGER, BALANCED, MOVING),
+    day1("four-channel-more-data", &[LONG], MORE_DATA, MOVING),
+    day1("own-link-more-data", &[OWN_INPUTS, LONG], MORE_DATA, MOVING),
+    day1("four-channel-most-data", &[LONG], MOST_DATA, MOVING),
+    day1(
+        "own-cancel-more-data",
+        &[OWN_INPUTS, OWN_CANCEL, LONG],
+        MORE_DATA,
+        MOVING,
+    ),
+    day1("four-channel-balanced", &[LONGER], BALANCED, MOVING),
+    day1(
+        "own-cancel-balanced",
+        &[OWN_INPUTS, OWN_CANCEL, LONGER],
+        BALANCED,
+        MOVING,
+    ),
     tnr_of(
         "four-channel-balanced-tnr",
         "four-channel-balanced",
         "0.995",
     ),
     tnr_of("own-cancel-balanced-tnr", "own-cancel-balanced", "0.995"),
-    day1("static-arm", &[], STATIC_ARM, STATIC_ARM),
-    day1("svm-static-arm", SVM, STATIC_ARM, STATIC_ARM),
-    day1("svm-static-object", SVM, &["static"], &["static"]),
-    day1("svm-moving-arm", SVM, MOVING, MOVING),
+    day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
+    day1("svm-static-arm", &[SVM], &[STATIC_ARM], STATIC_ARM),
+    day1("svm-static-object", &[SVM], &[&["static"]], &["static"]),
+    day1("svm-moving-arm", &[SVM], &[MOVING], MOVING),
 ];
 
 fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
@@ -461,29 +419,15 @@ fn run(o: Opts) -> Result<()> {
             .model_of
             .and_then(|n| RUNS.iter().find(|x| x.name == n))
             .unwrap_or(r);
-        let train_data = datasets(&o, &mut made, base.train)?;
+        let train_data = datasets(&o, &mut made, &base.train.concat())?;
         let test_data = datasets(&o, &mut made, r.test)?;
         let (name, train_day, test_day) = (r.name, r.train_day, r.test_day);
         println!("\n## {name}: train day {train_day}, test day {test_day}");
-        let mut model = o.out.join(format!("model-{}", r.model_of.unwrap_or(name)));
+        let trained_model = o.out.join(format!("model-{}", r.model_of.unwrap_or(name)));
         let t0 = Instant::now();
-        if let (Some(of), Some(tnr)) = (r.model_of, r.threshold_tnr) {
-            let own = o.out.join(format!("model-{name}"));
-            if !(o.reuse && own.join("detector.json").is_file()) {
-                study::copy_model(&model, &own).with_context(|| format!("model of {of}"))?;
-                let mut args: Vec<String> = vec!["threshold".into()];
-                for d in &train_data {
-                    args.extend(["--data".into(), s(d)]);
-                }
-                args.extend(["--model".into(), s(&own), "--tnr".into(), tnr.into()]);
-                args.push("--no-progress".into());
-                aurasense(&args)?;
-            }
-            model = own;
-        }
         let trained = ["detector.json", "svm.json"]
             .iter()
-            .any(|f| model.join(f).is_file());
+            .any(|f| trained_model.join(f).is_file());
         if !(trained && (o.reuse || r.model_of.is_some())) {
             let mut args: Vec<String> = vec!["train".into()];
             for d in &train_data {
@@ -492,9 +436,9 @@ fn run(o: Opts) -> Result<()> {
             args.extend(
                 [
                     "--out",
-                    &s(&model),
+                    &s(&trained_model),
                     "--train-days",
-                    train_day,
+                    base.train_day,
                     "--seed",
                     &o.seed.to_string(),
                     "--no-progress",
@@ -502,9 +446,27 @@ fn run(o: Opts) -> Result<()> {
                 .iter()
                 .map(|x| x.to_string()),
             );
-            args.extend(base.flags.iter().map(|x| x.to_string()));
+            args.extend(base.flags.concat().iter().map(|x| x.to_string()));
             aurasense(&args)?;
         }
+        let model = match (r.model_of, r.threshold_tnr) {
+            (Some(of), Some(tnr)) => {
+                let own = o.out.join(format!("model-{name}"));
+                if !(o.reuse && own.join("detector.json").is_file()) {
+                    study::copy_model(&trained_model, &own)
+                        .with_context(|| format!("model of {of}"))?;
+                    let mut args: Vec<String> = vec!["threshold".into()];
+                    for d in &train_data {
+                        args.extend(["--data".into(), s(d)]);
+                    }
+                    args.extend(["--model".into(), s(&own), "--tnr".into(), tnr.into()]);
+                    args.push("--no-progress".into());
+                    aurasense(&args)?;
+                }
+                own
+            }
+            _ => trained_model,
+        };
         let train_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let test: Vec<&Path> = test_data.iter().map(PathBuf::as_path).collect();

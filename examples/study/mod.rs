@@ -92,7 +92,6 @@ pub fn aurasense(args: &[String]) -> Result<()> {
     run_args(std::iter::once("aurasense".to_string()).chain(args.iter().cloned()))
 }
 
-/// A path as an argument.
 /// Copies the model folder `from` (its files) to `to`, replacing it whole: into a
 /// temporary sibling first, then renamed.
 pub fn copy_model(from: &Path, to: &Path) -> Result<()> {
@@ -109,6 +108,7 @@ pub fn copy_model(from: &Path, to: &Path) -> Result<()> {
     aurasense_cli::util::replace_dir(&tmp, to, "model folder")
 }
 
+/// A path as an argument.
 pub fn s(p: &Path) -> String {
     p.to_string_lossy().into_owned()
 }
