@@ -117,14 +117,7 @@ fn without_joints_or_a_self_model_the_model_is_refused() {
     let f = fixture();
     // a copy of the dataset without its simulation.json: no self model
     let bare = f.dir.join("bare");
-    let _ = std::fs::remove_dir_all(&bare);
-    std::fs::create_dir_all(&bare).unwrap();
-    for e in std::fs::read_dir(&f.data).unwrap() {
-        let p = e.unwrap().path();
-        if p.file_name().unwrap() != lsw_sim::SIMULATION_FILE {
-            std::fs::copy(&p, bare.join(p.file_name().unwrap())).unwrap();
-        }
-    }
+    common::copy_files(&f.data, &bare, &[lsw_sim::SIMULATION_FILE]);
     let eval_fails = || {
         fails(&[
             "eval",

@@ -643,14 +643,7 @@ fn int8_scores_track_f32_and_quantize_recalibrates() {
     );
     // quantize on a copy of the model writes an equivalent calibration
     let copy = f.dir.join("model-q");
-    let _ = std::fs::remove_dir_all(&copy);
-    std::fs::create_dir_all(&copy).unwrap();
-    for e in std::fs::read_dir(&f.model).unwrap() {
-        let e = e.unwrap();
-        if e.file_name() != "int8.json" {
-            std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
-        }
-    }
+    common::copy_files(&f.model, &copy, &["int8.json"]);
     let (code, msg) = fails(&[
         "score",
         &s(&wav),

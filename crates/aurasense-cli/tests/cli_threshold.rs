@@ -34,12 +34,7 @@ fn json(path: &Path) -> serde_json::Value {
 fn copy_model(name: &str) -> PathBuf {
     let f = fixture();
     let to = f.dir.join(name);
-    let _ = std::fs::remove_dir_all(&to);
-    std::fs::create_dir_all(&to).unwrap();
-    for e in std::fs::read_dir(&f.model).unwrap() {
-        let p = e.unwrap().path();
-        std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
-    }
+    common::copy_files(&f.model, &to, &[]);
     to
 }
 

@@ -129,3 +129,16 @@ pub fn tiny_study(
     train_tiny(&data, &model, extra);
     TinyStudy { dir, data, model }
 }
+
+/// A fresh folder `to` with a copy of every file of `from` but those named in `except`.
+pub fn copy_files(from: &Path, to: &Path, except: &[&str]) {
+    let _ = std::fs::remove_dir_all(to);
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap();
+        if !except.iter().any(|x| name == *x) {
+            std::fs::copy(&p, to.join(name)).unwrap();
+        }
+    }
+}
