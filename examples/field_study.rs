@@ -38,6 +38,8 @@
 //! | `own-cancel-balanced` | as `own-cancel-more-data`, up to 100 epochs, patience 25 | the same as `four-channel-balanced` | day 1 → day 2 |
 //! | `four-channel-balanced-tnr` | the model of `four-channel-balanced`, its threshold chosen again on its day-1 validation recordings as the lowest with TNR ≥ 99.5 % (`aurasense threshold --tnr 0.995`) | the same | day 1 → day 2 |
 //! | `own-cancel-balanced-tnr` | the same for `own-cancel-balanced` | the same | day 1 → day 2 |
+//! | `four-channel-balanced-200` | as `four-channel-balanced`, up to 200 epochs, patience 50 (the cosine decay over 200) | the same as `four-channel-balanced` | day 1 → day 2 |
+//! | `four-channel-balanced-200-tnr` | its model at validation TNR ≥ 99.5 % (`threshold --tnr 0.995`) | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -250,6 +252,9 @@ const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"
 /// validation loss is noisier, and patience 10 stopped at epoch 26 (best 16) while it
 /// was still falling.
 const LONGER: &[&str] = &["--epochs", "100", "--patience", "25", "--cosine", "0.05"];
+/// [`LONGER`] stretched to up to 200 epochs with patience 50: both balanced runs had
+/// their best epoch at 97 of 100, at the end of the cosine decay.
+const LONGEST: &[&str] = &["--epochs", "200", "--patience", "50", "--cosine", "0.05"];
 const SVM: &[&str] = &["--classifier", "svm"];
 /// The own-link channels beside the sound.
 const OWN_INPUTS: &[&str] = &[
@@ -289,7 +294,7 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 20] = [
+const RUNS: [Run; 22] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -343,6 +348,12 @@ const RUNS: [Run; 20] = [
         "0.995",
     ),
     tnr_of("own-cancel-balanced-tnr", "own-cancel-balanced", "0.995"),
+    day1("four-channel-balanced-200", &[LONGEST], BALANCED, MOVING),
+    tnr_of(
+        "four-channel-balanced-200-tnr",
+        "four-channel-balanced-200",
+        "0.995",
+    ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-arm", &[SVM], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-object", &[SVM], &[&["static"]], &["static"]),
@@ -474,6 +485,7 @@ fn run(o: Opts) -> Result<()> {
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
         summary["self_detection"] = study::self_detection(&ev, ev.model_threshold)?;
+        summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_threshold)?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())

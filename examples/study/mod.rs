@@ -296,6 +296,139 @@ Obstacle-free datapoints by the nearest own link in the recording, threshold {th
     Ok(serde_json::Value::Array(out))
 }
 
+/// Edges (% of the carrier) of the wave-amplitude bins of [`detection_by_wave`].
+pub const WAVE_BINS_PCT: [f64; 5] = [0.1, 0.2, 0.3, 0.5, 1.0];
+
+/// The simulator's config of the dataset a recording lies in (its `simulation.json`).
+pub fn sim_config(rec: &aurasense_cli::data::Rec) -> Result<lsw_sim::SimConfig> {
+    let dir = rec.wav.parent().context("a recording without a folder")?;
+    let path = dir.join(lsw_sim::SIMULATION_FILE);
+    let text = aurasense_cli::util::read_small(&path)?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    serde_json::from_value(v["config"].clone())
+        .with_context(|| format!("{}: no simulator config", path.display()))
+}
+
+/// The amplitude of an approach's standing wave at the end of its datapoint
+/// (`impact - 0.2 s`), as a fraction of the carrier: `|G(d)| = a decay(d)` of
+/// `docs/lsw-physics.md`, with `a` from the simulator's catalogue (link material,
+/// object, approach angle, position; `lsw_sim::synth::reflector_amplitude`) and `d` the
+/// recording's obstacle track at that time. The per-trial gain (log-normal, sigma 0.08
+/// by default) is not in the manifest, so it is left out; the manifest's position is
+/// clamped at 0. Also the distance there (m) and the fringes the obstacle crosses
+/// during the datapoint (its path over `[impact - 0.5 s, impact - 0.2 s]` in half
+/// wavelengths). `None` where a recording lacks what it takes (a real rig's).
+pub fn wave_at_datapoint_end(
+    rec: &aurasense_cli::data::Rec,
+    cfg: &lsw_sim::SimConfig,
+) -> Option<(f64, f64, f64)> {
+    let m = &rec.meta;
+    let object = lsw_sim::catalogue::object(m.object.as_deref()?).ok()?;
+    let material = lsw_sim::catalogue::material(m.material.as_deref()?).ok()?;
+    let track = lsw_hw::read_track(rec.wav.parent()?.join(m.track_file.as_deref()?)).ok()?;
+    let impact = m.impact_time_s?;
+    let end = lsw_hw::distance_at(&track, impact - 0.2)?;
+    let start = lsw_hw::distance_at(&track, impact - 0.5)?;
+    let a = lsw_sim::synth::reflector_amplitude(
+        cfg,
+        material,
+        object.echo_factor(),
+        m.approach_angle_deg?,
+        m.position_m?,
+    );
+    let fringes = (start - end).abs() / cfg.half_wavelength_m();
+    Some((a * cfg.standing_wave.decay(end), end, fringes))
+}
+
+/// Prints and returns the approaches' datapoints and their detections at `threshold`,
+/// binned by the amplitude of the obstacle's standing wave at the end of the datapoint
+/// (see [`wave_at_datapoint_end`]): how weak a wave the detector still finds, and
+/// which objects the misses are. Skipped (an empty list) for recordings without a
+/// simulator config.
+///
+/// # Errors
+/// A dataset whose `simulation.json` cannot be read.
+pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
+    let n_bins = WAVE_BINS_PCT.len() + 1;
+    // per bin: approaches, detected, sum of distances, sum of fringes, misses per object
+    let mut bins = vec![(0u64, 0u64, 0.0f64, 0.0f64, BTreeMap::<String, u64>::new()); n_bins];
+    let mut configs: BTreeMap<usize, Option<lsw_sim::SimConfig>> = BTreeMap::new();
+    for p in ev.points.iter().filter(|p| p.positive) {
+        let rec = &ev.scored[p.trial].rec;
+        let cfg = match configs.entry(rec.dataset) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let has = rec
+                    .wav
+                    .parent()
+                    .is_some_and(|d| d.join(lsw_sim::SIMULATION_FILE).is_file());
+                e.insert(if has { Some(sim_config(rec)?) } else { None })
+            }
+        };
+        let Some(cfg) = cfg else {
+            continue;
+        };
+        let Some((wave, d, fringes)) = wave_at_datapoint_end(rec, cfg) else {
+            continue;
+        };
+        let pct = 100.0 * wave;
+        let b = WAVE_BINS_PCT
+            .iter()
+            .position(|&edge| pct < edge)
+            .unwrap_or(WAVE_BINS_PCT.len());
+        let bin = &mut bins[b];
+        let hit = p.score >= threshold;
+        bin.0 += 1;
+        bin.1 += u64::from(hit);
+        bin.2 += d;
+        bin.3 += fringes;
+        if !hit {
+            let name = rec.meta.object.clone().unwrap_or_default();
+            *bin.4.entry(name).or_default() += 1;
+        }
+    }
+    let label = |b: usize| -> String {
+        match b {
+            0 => format!("< {}", WAVE_BINS_PCT[0]),
+            b if b < WAVE_BINS_PCT.len() => {
+                format!("{} to {}", WAVE_BINS_PCT[b - 1], WAVE_BINS_PCT[b])
+            }
+            _ => format!(">= {}", WAVE_BINS_PCT[b - 1]),
+        }
+    };
+    println!(
+        "
+Approaches by their standing wave at impact - 0.2 s (% of the carrier), threshold {threshold:.3}
+"
+    );
+    println!("| wave (% of carrier) | approaches | detected | TPR (%) | mean distance (cm) | mean fringes in the datapoint | misses by object |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let mut out = Vec::new();
+    for (b, (n, hit, d, fr, misses)) in bins.iter().enumerate() {
+        if *n == 0 {
+            continue;
+        }
+        let nf = *n as f64;
+        let mut by: Vec<(&String, &u64)> = misses.iter().collect();
+        by.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
+        let names: Vec<String> = by.iter().map(|(o, k)| format!("{o} {k}")).collect();
+        println!(
+            "| {} | {n} | {hit} | {:.1} | {:.1} | {:.1} | {} |",
+            label(b),
+            100.0 * *hit as f64 / nf,
+            100.0 * d / nf,
+            fr / nf,
+            names.join(", ")
+        );
+        out.push(serde_json::json!({
+            "wave_pct": label(b), "approaches": n, "detected": hit,
+            "mean_distance_m": d / nf, "mean_fringes": fr / nf, "misses": misses,
+        }));
+    }
+    Ok(serde_json::Value::Array(out))
+}
+
 /// Score traces of the first approach and the first obstacle-free recording.
 pub fn traces(ev: &Evaluation, dir: &Path) -> Result<()> {
     let det = lsw_detect::DetectorConfig {
@@ -436,7 +569,8 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
     }
     aurasense(&train)?;
     let ev = evaluate(&[&moving, &stat], &model, "2", false)?;
-    let summary = tables(&ev, "1", "2")?;
+    let mut summary = tables(&ev, "1", "2")?;
+    summary["detection_by_wave"] = detection_by_wave(&ev, ev.model_threshold)?;
     ev.write_plots(&plots)?;
     traces(&ev, &plots)?;
     let path = o.out.join("quickstart.json");
