@@ -16,7 +16,9 @@
 //! approaches alone on day 1 (`simulate --session 2 --days 1 --negatives 0`: 576 and
 //! 60), and a fourth (`--session 3`, the same sizes), and a fifth session of
 //! obstacle-free runs of the static-object kind alone (`--session 4 --trials 0
-//! --negatives 480`: 240 of the repeatable trajectory, 240 random). It then trains on the
+//! --negatives 480`: 240 of the repeatable trajectory, 240 random), and a sixth of
+//! obstacle-free runs of the moving-arm kind alone (`--session 5 --trials 0 --negatives
+//! 576`). It then trains on the
 //! training day and evaluates on the held-out day through the streaming pipeline, for
 //! each of these runs:
 //!
@@ -40,14 +42,19 @@
 //! | `own-cancel-balanced-tnr` | the same for `own-cancel-balanced` | the same | day 1 → day 2 |
 //! | `four-channel-balanced-200` | as `four-channel-balanced`, up to 200 epochs, patience 50 (the cosine decay over 200) | the same as `four-channel-balanced` | day 1 → day 2 |
 //! | `four-channel-balanced-200-tnr` | its model at validation TNR ≥ 99.5 % (`threshold --tnr 0.995`) | the same | day 1 → day 2 |
+//! | `four-channel-motion-negatives-200` | as `four-channel-balanced-200` | the same as `four-channel-balanced`, with the sixth session's 576 obstacle-free runs of the moving-arm kind | day 1 → day 2 |
+//! | `four-channel-motion-negatives-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
 //! | `svm-moving-arm` | the same | moving arm (both kinds of object) | day 1 → day 2 |
 //!
 //! Each run's Table I and Table II are printed at the threshold the model chose on its
-//! training day, at the knee of the test day's ROC, and at the paper's 0.717. They are
-//! also written to `DIR/<run>.json`. `--reuse` keeps datasets and models that already
+//! training day, at the knee of the test day's ROC, and at the paper's 0.717, followed
+//! at the model's threshold by the obstacle-free datapoints by how near the arm's own
+//! link came (self-detection) and the approaches by their standing wave's amplitude at
+//! the end of the datapoint (how weak a wave is still found). They are also written to
+//! `DIR/<run>.json`. `--reuse` keeps datasets and models that already
 //! exist; `--only` picks runs (and simulates only what they need).
 
 mod study;
@@ -120,8 +127,10 @@ const SESSION_2_DAY_1: &[&str] = &["--session", "2", "--days", "1"];
 const SESSION_3_DAY_1: &[&str] = &["--session", "3", "--days", "1"];
 /// Obstacle-free recordings alone, of a fifth session on day 1.
 const SESSION_4_DAY_1: &[&str] = &["--session", "4", "--trials", "0", "--days", "1"];
+/// Obstacle-free recordings alone, of a sixth session on day 1.
+const SESSION_5_DAY_1: &[&str] = &["--session", "5", "--trials", "0", "--days", "1"];
 
-const DATA: [Data; 10] = [
+const DATA: [Data; 11] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -202,6 +211,16 @@ const DATA: [Data; 10] = [
         flags: SESSION_4_DAY_1,
         negatives: Some("480"),
     },
+    // Session 5: obstacle-free runs of the moving-arm kind alone on day 1 (random
+    // motion or still), as many as the day's approaches of one session.
+    Data {
+        key: "moving-negatives-5",
+        dir: "data-moving-negatives-5",
+        scenario: "field-moving-arm",
+        trials: None,
+        flags: SESSION_5_DAY_1,
+        negatives: Some("576"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -240,12 +259,16 @@ const SESSION_2: &[&str] = &["moving-positives", "static-positives"];
 const SESSION_3: &[&str] = &["moving-positives-3", "static-positives-3"];
 /// The fifth session's obstacle-free runs of the static-object kind.
 const SESSION_4: &[&str] = &["static-negatives-4"];
+/// The sixth session's obstacle-free runs of the moving-arm kind.
+const SESSION_5: &[&str] = &["moving-negatives-5"];
 /// Day 1 with a second session of obstacle-free runs and a third of approaches.
 const MORE_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2];
 /// [`MORE_DATA`] with a fourth session of approaches on day 1.
 const MOST_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3];
 /// [`MOST_DATA`] with a fifth session of obstacle-free runs of the static-object kind.
 const BALANCED: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3, SESSION_4];
+/// [`BALANCED`] with a sixth session of obstacle-free runs of the moving-arm kind.
+const BALANCED_MOTION: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3, SESSION_4, SESSION_5];
 
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
 /// [`LONG`] for up to 100 epochs with patience 25: on the balanced data the
@@ -294,7 +317,7 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 22] = [
+const RUNS: [Run; 24] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -352,6 +375,17 @@ const RUNS: [Run; 22] = [
     tnr_of(
         "four-channel-balanced-200-tnr",
         "four-channel-balanced-200",
+        "0.995",
+    ),
+    day1(
+        "four-channel-motion-negatives-200",
+        &[LONGEST],
+        BALANCED_MOTION,
+        MOVING,
+    ),
+    tnr_of(
+        "four-channel-motion-negatives-200-tnr",
+        "four-channel-motion-negatives-200",
         "0.995",
     ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),

@@ -42,30 +42,36 @@ fn the_quickstart_runs_end_to_end_on_a_tiny_study() {
             assert!((0.0..=1.0).contains(&v), "{key}.{k} = {v}");
         }
     }
-    // every approach is in one wave-amplitude bin, and the bins' detections are the
+    // in both tables every approach is in one bin, and the bins' detections are the
     // model threshold's true positives
-    let bins = summary["detection_by_wave"].as_array().unwrap();
-    let sum = |k: &str| bins.iter().map(|b| b[k].as_u64().unwrap()).sum::<u64>();
-    assert_eq!(sum("approaches"), 26);
-    assert_eq!(
-        sum("detected"),
-        summary["model_threshold"]["confusion"]["tp"]
-    );
-    for b in bins {
-        let misses: u64 = b["misses"]
-            .as_object()
-            .unwrap()
-            .values()
-            .map(|v| v.as_u64().unwrap())
-            .sum();
+    for table in ["wave_pct", "fringes"] {
+        let bins = summary["detection_by_wave"][table].as_array().unwrap();
+        let sum = |k: &str| bins.iter().map(|b| b[k].as_u64().unwrap()).sum::<u64>();
+        assert_eq!(sum("approaches"), 26, "{table}");
         assert_eq!(
-            misses,
-            b["approaches"].as_u64().unwrap() - b["detected"].as_u64().unwrap()
+            sum("detected"),
+            summary["model_threshold"]["confusion"]["tp"],
+            "{table}"
         );
-        // an obstacle closing in crosses fringes; the box on its string as well
-        assert!(b["mean_fringes"].as_f64().unwrap() > 0.0);
-        let d = b["mean_distance_m"].as_f64().unwrap();
-        assert!((0.0..0.5).contains(&d), "{d}");
+        for b in bins {
+            let misses: u64 = b["misses"]
+                .as_object()
+                .unwrap()
+                .values()
+                .map(|v| v.as_u64().unwrap())
+                .sum();
+            let (n, hit) = (
+                b["approaches"].as_u64().unwrap(),
+                b["detected"].as_u64().unwrap(),
+            );
+            assert_eq!(misses, n - hit, "{table}");
+            // an obstacle closing in crosses fringes; the box on its string as well
+            assert!(b["mean_fringes"].as_f64().unwrap() > 0.0, "{table}");
+            let d = b["mean_distance_m"].as_f64().unwrap();
+            assert!((0.0..0.5).contains(&d), "{table}: {d}");
+            let w = b["mean_wave"].as_f64().unwrap();
+            assert!(w > 0.0 && w < 0.1, "{table}: {w}");
+        }
     }
     assert_eq!(summary["paper_threshold"]["threshold"], 0.717);
     assert_eq!(summary["knee"]["threshold_source"], "knee");

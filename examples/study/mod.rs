@@ -299,6 +299,10 @@ Obstacle-free datapoints by the nearest own link in the recording, threshold {th
 /// Edges (% of the carrier) of the wave-amplitude bins of [`detection_by_wave`].
 pub const WAVE_BINS_PCT: [f64; 5] = [0.1, 0.2, 0.3, 0.5, 1.0];
 
+/// Edges (half wavelengths crossed in the 0.3 s datapoint) of the bins of
+/// [`detection_by_wave`]'s second table.
+pub const FRINGE_BINS: [f64; 4] = [5.0, 6.0, 8.0, 10.0];
+
 /// The simulator's config of the dataset a recording lies in (its `simulation.json`).
 pub fn sim_config(rec: &aurasense_cli::data::Rec) -> Result<lsw_sim::SimConfig> {
     let dir = rec.wav.parent().context("a recording without a folder")?;
@@ -317,8 +321,9 @@ pub fn sim_config(rec: &aurasense_cli::data::Rec) -> Result<lsw_sim::SimConfig> 
 /// recording's obstacle track at that time. The per-trial gain (log-normal, sigma 0.08
 /// by default) is not in the manifest, so it is left out; the manifest's position is
 /// clamped at 0. Also the distance there (m) and the fringes the obstacle crosses
-/// during the datapoint (its path over `[impact - 0.5 s, impact - 0.2 s]` in half
-/// wavelengths). `None` where a recording lacks what it takes (a real rig's).
+/// during the datapoint (how much nearer it comes over `[impact - 0.5 s, impact - 0.2
+/// s]`, in half wavelengths: the datapoint's mean fringe rate times 0.3 s). `None`
+/// where a recording lacks what it takes (a real rig's).
 pub fn wave_at_datapoint_end(
     rec: &aurasense_cli::data::Rec,
     cfg: &lsw_sim::SimConfig,
@@ -341,19 +346,29 @@ pub fn wave_at_datapoint_end(
     Some((a * cfg.standing_wave.decay(end), end, fringes))
 }
 
-/// Prints and returns the approaches' datapoints and their detections at `threshold`,
-/// binned by the amplitude of the obstacle's standing wave at the end of the datapoint
-/// (see [`wave_at_datapoint_end`]): how weak a wave the detector still finds, and
-/// which objects the misses are. Skipped (an empty list) for recordings without a
-/// simulator config.
+/// One approach of [`detection_by_wave`]: its wave at the datapoint's end (fraction of
+/// the carrier), distance there (m), fringes crossed in the datapoint, object, and
+/// whether the detector found it.
+struct Approach {
+    wave: f64,
+    distance_m: f64,
+    fringes: f64,
+    object: String,
+    detected: bool,
+}
+
+/// Prints and returns the approaches' datapoints and their detections at `threshold`
+/// in two tables: binned by the amplitude of the obstacle's standing wave at the end of
+/// the datapoint (`wave`) and by the fringes the obstacle crosses in the datapoint
+/// (`fringes`: its closing speed; see [`wave_at_datapoint_end`]), each bin with its
+/// TPR, its means and its misses by object. Recordings without a simulator config are
+/// left out (both lists empty for a real rig's).
 ///
 /// # Errors
 /// A dataset whose `simulation.json` cannot be read.
 pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
-    let n_bins = WAVE_BINS_PCT.len() + 1;
-    // per bin: approaches, detected, sum of distances, sum of fringes, misses per object
-    let mut bins = vec![(0u64, 0u64, 0.0f64, 0.0f64, BTreeMap::<String, u64>::new()); n_bins];
     let mut configs: BTreeMap<usize, Option<lsw_sim::SimConfig>> = BTreeMap::new();
+    let mut approaches = Vec::new();
     for p in ev.points.iter().filter(|p| p.positive) {
         let rec = &ev.scored[p.trial].rec;
         let cfg = match configs.entry(rec.dataset) {
@@ -369,64 +384,98 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         let Some(cfg) = cfg else {
             continue;
         };
-        let Some((wave, d, fringes)) = wave_at_datapoint_end(rec, cfg) else {
+        let Some((wave, distance_m, fringes)) = wave_at_datapoint_end(rec, cfg) else {
             continue;
         };
-        let pct = 100.0 * wave;
-        let b = WAVE_BINS_PCT
-            .iter()
-            .position(|&edge| pct < edge)
-            .unwrap_or(WAVE_BINS_PCT.len());
-        let bin = &mut bins[b];
-        let hit = p.score >= threshold;
-        bin.0 += 1;
-        bin.1 += u64::from(hit);
-        bin.2 += d;
-        bin.3 += fringes;
-        if !hit {
-            let name = rec.meta.object.clone().unwrap_or_default();
-            *bin.4.entry(name).or_default() += 1;
-        }
+        approaches.push(Approach {
+            wave,
+            distance_m,
+            fringes,
+            object: rec.meta.object.clone().unwrap_or_default(),
+            detected: p.score >= threshold,
+        });
     }
+    let by_wave = binned(
+        &approaches,
+        |a| 100.0 * a.wave,
+        &WAVE_BINS_PCT,
+        &format!("Approaches by their standing wave at impact - 0.2 s, threshold {threshold:.3}"),
+        "wave (% of carrier)",
+    );
+    let by_fringes = binned(
+        &approaches,
+        |a| a.fringes,
+        &FRINGE_BINS,
+        &format!(
+            "Approaches by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
+        ),
+        "fringes in the datapoint",
+    );
+    Ok(serde_json::json!({ "wave_pct": by_wave, "fringes": by_fringes }))
+}
+
+/// Prints one table of [`detection_by_wave`] (the approaches binned by `key` at
+/// `edges`) and returns its rows.
+fn binned(
+    approaches: &[Approach],
+    key: impl Fn(&Approach) -> f64,
+    edges: &[f64],
+    title: &str,
+    column: &str,
+) -> serde_json::Value {
     let label = |b: usize| -> String {
         match b {
-            0 => format!("< {}", WAVE_BINS_PCT[0]),
-            b if b < WAVE_BINS_PCT.len() => {
-                format!("{} to {}", WAVE_BINS_PCT[b - 1], WAVE_BINS_PCT[b])
-            }
-            _ => format!(">= {}", WAVE_BINS_PCT[b - 1]),
+            0 => format!("< {}", edges[0]),
+            b if b < edges.len() => format!("{} to {}", edges[b - 1], edges[b]),
+            _ => format!(">= {}", edges[b - 1]),
         }
     };
-    println!(
-        "
-Approaches by their standing wave at impact - 0.2 s (% of the carrier), threshold {threshold:.3}
-"
-    );
-    println!("| wave (% of carrier) | approaches | detected | TPR (%) | mean distance (cm) | mean fringes in the datapoint | misses by object |");
-    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let mut bins: Vec<Vec<&Approach>> = vec![Vec::new(); edges.len() + 1];
+    for a in approaches {
+        let v = key(a);
+        let b = edges.iter().position(|&e| v < e).unwrap_or(edges.len());
+        bins[b].push(a);
+    }
+    println!("\n{title}\n");
+    println!("| {column} | approaches | detected | TPR (%) | mean wave (% of carrier) | mean distance (cm) | mean fringes | misses by object |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut out = Vec::new();
-    for (b, (n, hit, d, fr, misses)) in bins.iter().enumerate() {
-        if *n == 0 {
+    for (b, bin) in bins.iter().enumerate() {
+        if bin.is_empty() {
             continue;
         }
-        let nf = *n as f64;
-        let mut by: Vec<(&String, &u64)> = misses.iter().collect();
-        by.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
+        let n = bin.len() as f64;
+        let mean = |f: &dyn Fn(&Approach) -> f64| bin.iter().map(|a| f(a)).sum::<f64>() / n;
+        let hit = bin.iter().filter(|a| a.detected).count();
+        let mut misses: BTreeMap<&str, u64> = BTreeMap::new();
+        for a in bin.iter().filter(|a| !a.detected) {
+            *misses.entry(a.object.as_str()).or_default() += 1;
+        }
+        let mut by: Vec<(&str, u64)> = misses.iter().map(|(o, k)| (*o, *k)).collect();
+        by.sort_by(|x, y| y.1.cmp(&x.1).then(x.0.cmp(y.0)));
         let names: Vec<String> = by.iter().map(|(o, k)| format!("{o} {k}")).collect();
+        let (wave, d, fringes) = (
+            mean(&|a| a.wave),
+            mean(&|a| a.distance_m),
+            mean(&|a| a.fringes),
+        );
         println!(
-            "| {} | {n} | {hit} | {:.1} | {:.1} | {:.1} | {} |",
+            "| {} | {} | {hit} | {:.1} | {:.2} | {:.1} | {:.1} | {} |",
             label(b),
-            100.0 * *hit as f64 / nf,
-            100.0 * d / nf,
-            fr / nf,
+            bin.len(),
+            100.0 * hit as f64 / n,
+            100.0 * wave,
+            100.0 * d,
+            fringes,
             names.join(", ")
         );
         out.push(serde_json::json!({
-            "wave_pct": label(b), "approaches": n, "detected": hit,
-            "mean_distance_m": d / nf, "mean_fringes": fr / nf, "misses": misses,
+            "bin": label(b), "approaches": bin.len(), "detected": hit,
+            "mean_wave": wave, "mean_distance_m": d, "mean_fringes": fringes,
+            "misses": misses,
         }));
     }
-    Ok(serde_json::Value::Array(out))
+    serde_json::Value::Array(out)
 }
 
 /// Score traces of the first approach and the first obstacle-free recording.
