@@ -52,8 +52,9 @@
 //! Each run's Table I and Table II are printed at the threshold the model chose on its
 //! training day, at the knee of the test day's ROC, and at the paper's 0.717, followed
 //! at the model's threshold by the obstacle-free datapoints by how near the arm's own
-//! link came (self-detection) and the approaches by their standing wave's amplitude at
-//! the end of the datapoint (how weak a wave is still found). They are also written to
+//! link came (self-detection) and the moving objects' approaches by their standing
+//! wave's amplitude at the end of the datapoint and by the fringes they cross in it
+//! (how weak a wave, and how slow an approach, is still found). They are also written to
 //! `DIR/<run>.json`. `--reuse` keeps datasets and models that already
 //! exist; `--only` picks runs (and simulates only what they need).
 

@@ -16,9 +16,10 @@
 //! 4. Prints Table I (TPR for static and moving objects, TNR) and Table II (TPR per
 //!    object) beside the paper's. Each is given at the threshold the model chose on
 //!    day 1, at the knee of the day-2 ROC (the paper's way) and at the paper's 0.717.
-//!    Then the approaches binned by their standing wave's amplitude at the end of the
-//!    datapoint (`impact - 0.2 s`, % of the carrier, from the simulator's catalogue and
-//!    the obstacle track), with the TPR and the misses per bin.
+//!    Then the moving objects' approaches binned by their standing wave's amplitude at
+//!    the end of the datapoint (`impact - 0.2 s`, % of the carrier, from the
+//!    simulator's catalogue and the obstacle track) and by the fringes they cross in
+//!    the datapoint (their closing speed), with the TPR and the misses per bin.
 //! 5. Writes ROC plots and score traces of one approach and one obstacle-free
 //!    recording to `DIR/plots/`.
 //!

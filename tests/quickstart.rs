@@ -42,17 +42,14 @@ fn the_quickstart_runs_end_to_end_on_a_tiny_study() {
             assert!((0.0..=1.0).contains(&v), "{key}.{k} = {v}");
         }
     }
-    // in both tables every approach is in one bin, and the bins' detections are the
-    // model threshold's true positives
+    // in both tables every moving-object approach is in one bin, and the bins'
+    // detections are the model threshold's true positives of moving objects
     for table in ["wave_pct", "fringes"] {
         let bins = summary["detection_by_wave"][table].as_array().unwrap();
         let sum = |k: &str| bins.iter().map(|b| b[k].as_u64().unwrap()).sum::<u64>();
-        assert_eq!(sum("approaches"), 26, "{table}");
-        assert_eq!(
-            sum("detected"),
-            summary["model_threshold"]["confusion"]["tp"],
-            "{table}"
-        );
+        assert_eq!(sum("approaches"), 24, "{table}");
+        let tpr = summary["model_threshold"]["tpr_moving"].as_f64().unwrap();
+        assert_eq!(sum("detected"), (24.0 * tpr).round() as u64, "{table}");
         for b in bins {
             let misses: u64 = b["misses"]
                 .as_object()

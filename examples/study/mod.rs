@@ -357,8 +357,8 @@ struct Approach {
     detected: bool,
 }
 
-/// Prints and returns the approaches' datapoints and their detections at `threshold`
-/// in two tables: binned by the amplitude of the obstacle's standing wave at the end of
+/// Prints and returns the moving objects' approaches (the hand-held ones; the static
+/// object's all follow one path) and their detections at `threshold` in two tables: binned by the amplitude of the obstacle's standing wave at the end of
 /// the datapoint (`wave`) and by the fringes the obstacle crosses in the datapoint
 /// (`fringes`: its closing speed; see [`wave_at_datapoint_end`]), each bin with its
 /// TPR, its means and its misses by object. Recordings without a simulator config are
@@ -371,6 +371,9 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
     let mut approaches = Vec::new();
     for p in ev.points.iter().filter(|p| p.positive) {
         let rec = &ev.scored[p.trial].rec;
+        if !rec.moving_object() {
+            continue;
+        }
         let cfg = match configs.entry(rec.dataset) {
             std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::btree_map::Entry::Vacant(e) => {
@@ -407,7 +410,7 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         |a| a.fringes,
         &FRINGE_BINS,
         &format!(
-            "Approaches by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
+            "Moving-object approaches by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
         ),
         "fringes in the datapoint",
     );
