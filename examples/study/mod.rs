@@ -358,11 +358,12 @@ struct Approach {
 }
 
 /// Prints and returns the moving objects' approaches (the hand-held ones; the static
-/// object's all follow one path) and their detections at `threshold` in two tables: binned by the amplitude of the obstacle's standing wave at the end of
-/// the datapoint (`wave`) and by the fringes the obstacle crosses in the datapoint
-/// (`fringes`: its closing speed; see [`wave_at_datapoint_end`]), each bin with its
-/// TPR, its means and its misses by object. Recordings without a simulator config are
-/// left out (both lists empty for a real rig's).
+/// object's all follow one path) and their detections at `threshold` in two tables:
+/// binned by the amplitude of the obstacle's standing wave at the end of the datapoint
+/// (`wave_pct`) and by the fringes the obstacle crosses in the datapoint (`fringes`:
+/// its closing speed; see [`wave_at_datapoint_end`]), each bin with its TPR, its means
+/// (`mean_wave` a fraction of the carrier) and its misses by object. Recordings without
+/// a simulator config are left out (both lists empty for a real rig's).
 ///
 /// # Errors
 /// A dataset whose `simulation.json` cannot be read.
@@ -402,7 +403,9 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         &approaches,
         |a| 100.0 * a.wave,
         &WAVE_BINS_PCT,
-        &format!("Approaches by their standing wave at impact - 0.2 s, threshold {threshold:.3}"),
+        &format!(
+            "Moving-object approaches by their standing wave at impact - 0.2 s, threshold {threshold:.3}"
+        ),
         "wave (% of carrier)",
     );
     let by_fringes = binned(
