@@ -2,7 +2,9 @@
 //! in the README) is honest: no package in the locked dependency graph (normal, build or
 //! dev, optional ones and every platform's included: all of Cargo.lock) declares a newer
 //! one, some dependency needs exactly it, and the README states that same version.
-//! Reads `cargo metadata --all-features` of the locked graph, offline.
+//! Reads `cargo metadata --all-features` of the locked graph. Not offline: it needs every
+//! package's manifest, other platforms' too (e.g. `anstyle-wincon`), which a build on
+//! this one never downloads, so on a fresh machine cargo fetches them first.
 //!
 //! Packages that declare no `rust-version` (about a third of the graph) cannot be checked
 //! here; clippy's `incompatible_msrv` lint covers the workspace's own use of std.
@@ -63,7 +65,6 @@ fn metadata() -> serde_json::Value {
             "1",
             "--all-features",
             "--locked",
-            "--offline",
         ])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdin(Stdio::null())
