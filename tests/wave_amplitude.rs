@@ -44,10 +44,10 @@ fn the_wave_at_the_datapoint_end_is_the_measured_ripple_of_a_quiet_recording() {
     study::aurasense(&args).unwrap();
     let recs = aurasense_cli::data::recordings(&[PathBuf::from(&data)], &[1]).unwrap();
     assert_eq!(recs.len(), 24, "one approach per object");
+    let cfg = aurasense_cli::data::sim_config(&data).unwrap().unwrap();
     let fe = lsw_dsp::frontend::FrontEndConfig::default();
     let mut ratios = Vec::new();
     for rec in &recs {
-        let cfg = study::sim_config(rec).unwrap();
         let (wave, d, fringes) = study::wave_at_datapoint_end(rec, &cfg).unwrap();
         assert!(
             d > 0.0 && fringes > 0.0,

@@ -303,17 +303,6 @@ pub const WAVE_BINS_PCT: [f64; 5] = [0.1, 0.2, 0.3, 0.5, 1.0];
 /// [`detection_by_wave`]'s second table.
 pub const FRINGE_BINS: [f64; 4] = [5.0, 6.0, 8.0, 10.0];
 
-/// The simulator's config of the dataset a recording lies in (its `simulation.json`).
-pub fn sim_config(rec: &aurasense_cli::data::Rec) -> Result<lsw_sim::SimConfig> {
-    let dir = rec.wav.parent().context("a recording without a folder")?;
-    let path = dir.join(lsw_sim::SIMULATION_FILE);
-    let text = aurasense_cli::util::read_small(&path)?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-    serde_json::from_value(v["config"].clone())
-        .with_context(|| format!("{}: no simulator config", path.display()))
-}
-
 /// The amplitude of an approach's standing wave at the end of its datapoint
 /// (`impact - 0.2 s`), as a fraction of the carrier: `|G(d)| = a decay(d)` of
 /// `docs/lsw-physics.md`, with `a` from the simulator's catalogue (link material,
@@ -378,11 +367,8 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         let cfg = match configs.entry(rec.dataset) {
             std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::btree_map::Entry::Vacant(e) => {
-                let has = rec
-                    .wav
-                    .parent()
-                    .is_some_and(|d| d.join(lsw_sim::SIMULATION_FILE).is_file());
-                e.insert(if has { Some(sim_config(rec)?) } else { None })
+                let dir = rec.wav.parent().context("a recording without a folder")?;
+                e.insert(aurasense_cli::data::sim_config(dir)?)
             }
         };
         let Some(cfg) = cfg else {

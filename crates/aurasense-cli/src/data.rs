@@ -115,19 +115,15 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
     Ok(out)
 }
 
-/// The simulated arm's self geometry from a dataset's `simulation.json` (its
-/// `config.link`).
+/// The simulator config a simulated dataset was made with (`config` of its
+/// `simulation.json`, validated); `None` for a dataset without one (a real rig's).
 ///
 /// # Errors
-/// No `simulation.json` (a recording of a real rig: only simulated datasets carry a
-/// self model so far), or one that cannot be read or holds no valid link config.
-fn self_geometry(dir: &Path) -> Result<SelfGeometry> {
+/// A `simulation.json` that cannot be read or holds no valid simulator config.
+pub fn sim_config(dir: &Path) -> Result<Option<lsw_sim::SimConfig>> {
     let path = dir.join(lsw_sim::SIMULATION_FILE);
     if !path.is_file() {
-        bail!(
-            "no {} (only simulated datasets carry a self model so far)",
-            lsw_sim::SIMULATION_FILE
-        );
+        return Ok(None);
     }
     let text = crate::util::read_small(&path)?;
     let v: serde_json::Value =
@@ -136,6 +132,22 @@ fn self_geometry(dir: &Path) -> Result<SelfGeometry> {
         .with_context(|| format!("{}: its `config` is not a simulator config", path.display()))?;
     cfg.validate()
         .with_context(|| format!("{}: its `config`", path.display()))?;
+    Ok(Some(cfg))
+}
+
+/// The simulated arm's self geometry from a dataset's `simulation.json` (its
+/// `config.link`).
+///
+/// # Errors
+/// No `simulation.json` (a recording of a real rig: only simulated datasets carry a
+/// self model so far), or one that cannot be read or holds no valid link config.
+fn self_geometry(dir: &Path) -> Result<SelfGeometry> {
+    let Some(cfg) = sim_config(dir)? else {
+        bail!(
+            "no {} (only simulated datasets carry a self model so far)",
+            lsw_sim::SIMULATION_FILE
+        );
+    };
     Ok(SelfGeometry::new(cfg.link))
 }
 
