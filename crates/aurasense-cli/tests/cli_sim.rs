@@ -256,7 +256,33 @@ fn a_session_adds_obstacle_free_runs_and_bad_counts_are_refused() {
         serde_json::from_str(&std::fs::read_to_string(out.join("simulation.json")).unwrap())
             .unwrap();
     assert_eq!(sim["options"]["session"], 2);
-    // Zero trials outside a field study, a session past the bound, nothing at all.
+    assert!(sim["options"].get("hand_peak_m_s").is_none());
+
+    // A fixed hand speed: every human-like approach peaks at 1 m/s, so it touches at
+    // sin(0.92 pi) of that (the profile's rate at contact over its peak rate).
+    let fixed = dir.join("fixed");
+    let flags = "--scenario field-moving-arm --seed 3 --trials 1 --negatives 0 --days 1";
+    let mut args: Vec<&str> = flags.split(' ').collect();
+    args.extend(["--hand-speed", "1,1"]);
+    let o = simulate(&fixed, &args);
+    ok(&o);
+    let ds = lsw_hw::Dataset::open(&fixed).expect("a valid dataset");
+    let contact = (0.92 * std::f64::consts::PI).sin();
+    assert_eq!(ds.recordings().len(), 24);
+    for m in ds.recordings() {
+        let v = m.speed_m_s.expect("an approach has a speed");
+        assert!((v - contact).abs() < 1e-3, "{}: {v} m/s at contact", m.id);
+    }
+    let sim: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixed.join("simulation.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        sim["options"]["hand_peak_m_s"],
+        serde_json::json!([1.0, 1.0])
+    );
+
+    // Zero trials outside a field study, a session past the bound, nothing at all,
+    // hand speeds out of order, unbounded, or for a scenario without a hand.
     for (extra, needle) in [
         (
             &["--scenario", "angle-sweep", "--trials", "0"][..],
@@ -276,6 +302,22 @@ fn a_session_adds_obstacle_free_runs_and_bad_counts_are_refused() {
                 "0",
             ][..],
             "no recording",
+        ),
+        (
+            &["--scenario", "field-moving-arm", "--hand-speed", "0.3,0.2"][..],
+            "need 0.01 <= LO <= HI <= 5",
+        ),
+        (
+            &["--scenario", "field-static-arm", "--hand-speed", "0.1,inf"][..],
+            "need 0.01 <= LO <= HI <= 5",
+        ),
+        (
+            &["--scenario", "field-moving-arm", "--hand-speed", "0.2"][..],
+            "expected LO,HI",
+        ),
+        (
+            &["--scenario", "angle-sweep", "--hand-speed", "0.1,0.2"][..],
+            "--hand-speed: only field-static-arm and field-moving-arm",
         ),
     ] {
         let bad = dir.join("bad");

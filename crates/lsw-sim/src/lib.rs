@@ -56,8 +56,9 @@ pub use dataset::{
 pub use recorder::SimRecorder;
 pub use scenario::{
     human_approach, random_pose, scenario_trials, stick_approach, stick_start_m, Scenario,
-    ScenarioOptions, BOX_ANGLE_DEG, BOX_POSITION_M, FIELD_DURATION_S, MIDPOINT_M,
-    ROD_RETREAT_END_M, ROD_RETREAT_SPEED_M_S, SWEEP_ANGLES_DEG, SWEEP_POSITIONS_M,
+    ScenarioOptions, BOX_ANGLE_DEG, BOX_POSITION_M, FIELD_DURATION_S, HAND_PEAK_M_S,
+    HAND_PEAK_RANGE_M_S, MIDPOINT_M, ROD_RETREAT_END_M, ROD_RETREAT_SPEED_M_S, SWEEP_ANGLES_DEG,
+    SWEEP_POSITIONS_M,
 };
 pub use sim::Simulator;
 pub use spec::{

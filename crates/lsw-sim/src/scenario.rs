@@ -131,6 +131,14 @@ pub struct ScenarioOptions {
     /// Use it to add recordings to a training day, e.g. more obstacle-free runs.
     #[serde(skip_serializing_if = "is_zero")]
     pub session: u32,
+    /// Range `[lo, hi]` of the hand's peak approach speed in `field-static-arm` and
+    /// `field-moving-arm`, m/s (default [`HAND_PEAK_M_S`]). Each approach draws its
+    /// peak uniformly from it and is then sped up, where needed, to start at least
+    /// 0.15 s into the 3 s recording, so a low range gives the slowest approaches the
+    /// recording holds. `lo == hi` fixes the peak. Use it to record a session of slow
+    /// (or fast) approaches for a training day.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hand_peak_m_s: Option<[f64; 2]>,
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -147,9 +155,16 @@ impl Default for ScenarioOptions {
             stick_speed_m_s: 0.2,
             duration_s: None,
             session: 0,
+            hand_peak_m_s: None,
         }
     }
 }
+
+/// Default range of the hand's peak approach speed in the field studies, m/s (the
+/// paper gives none; up to 45 cm/s, below the 122 cm/s its 150 ms detection allows).
+pub const HAND_PEAK_M_S: [f64; 2] = [0.1, 0.45];
+/// Slowest and fastest peak [`ScenarioOptions::hand_peak_m_s`] accepts, m/s.
+pub const HAND_PEAK_RANGE_M_S: (f64, f64) = (0.01, 5.0);
 
 /// Speed of the retreating rod, m/s (paper: 0.49 cm/s).
 pub const ROD_RETREAT_SPEED_M_S: f64 = 0.0049;
@@ -390,6 +405,10 @@ pub fn scenario_trials(
 ) -> Result<Vec<TrialSpec>> {
     cfg.validate()?;
     check_range("stick_speed_m_s", opt.stick_speed_m_s, 1e-3, 5.0)?;
+    let [peak_lo, peak_hi] = opt.hand_peak_m_s.unwrap_or(HAND_PEAK_M_S);
+    let (lo, hi) = HAND_PEAK_RANGE_M_S;
+    check_range("hand_peak_m_s[0]", peak_lo, lo, hi)?;
+    check_range("hand_peak_m_s[1]", peak_hi, peak_lo, hi)?;
     let field = matches!(
         scenario,
         Scenario::FieldStaticArm | Scenario::FieldMovingArm | Scenario::FieldMovingArmStaticObject
@@ -548,9 +567,12 @@ pub fn scenario_trials(
                         let start = rng.random_range(0.25..0.5);
                         let impact = rng.random_range(1.8..2.4);
                         // At least fast enough to start after 0.15 s.
-                        let peak = rng
-                            .random_range(0.1_f64..0.45)
-                            .max(start * human_peak_rate() / (impact - 0.15));
+                        let peak = if peak_hi > peak_lo {
+                            rng.random_range(peak_lo..peak_hi)
+                        } else {
+                            peak_lo
+                        };
+                        let peak = peak.max(start * human_peak_rate() / (impact - 0.15));
                         let hold = rng.random_range(0.1..0.4);
                         let retreat = rng.random_range(0.3..0.6);
                         let track = human_approach(start, peak, impact, hold, retreat)?;

@@ -385,3 +385,96 @@ fn a_playlist_streams_its_recordings_back_to_back() {
     assert_eq!(rec.current(), 1);
     assert!(SimRecorder::playlist(&sim, &[]).is_err());
 }
+
+/// The fastest the obstacle closes in a trial, m/s: the largest drop of its distance
+/// over 1 ms steps, a finite difference of the track (not the profile's formula).
+fn peak_closing_speed(spec: &TrialSpec) -> f64 {
+    let track = &spec.obstacle.as_ref().unwrap().track;
+    let dt = 1e-3;
+    (0..(spec.duration_s / dt) as usize)
+        .map(|i| {
+            let t = i as f64 * dt;
+            (track.distance(t) - track.distance(t + dt)) / dt
+        })
+        .fold(0.0, f64::max)
+}
+
+/// When the approach starts, s: the first 1 ms step at which the distance drops.
+fn approach_start(spec: &TrialSpec) -> f64 {
+    let track = &spec.obstacle.as_ref().unwrap().track;
+    let d0 = track.distance(0.0);
+    (0..3000)
+        .map(|i| i as f64 * 1e-3)
+        .find(|t| track.distance(*t) < d0 - 1e-9)
+        .unwrap()
+}
+
+fn field_approaches(hand_peak_m_s: Option<[f64; 2]>) -> Vec<TrialSpec> {
+    let opt = ScenarioOptions {
+        trials: Some(2),
+        days: Some(1),
+        negatives_per_day: Some(0),
+        hand_peak_m_s,
+        ..ScenarioOptions::default()
+    };
+    scenario_trials(&SimConfig::default(), Scenario::FieldMovingArm, 3, &opt).unwrap()
+}
+
+#[test]
+fn the_default_hand_speed_range_is_the_documented_one() {
+    // Naming the default range changes nothing: the same draws, the same trials.
+    assert_eq!(
+        field_approaches(None),
+        field_approaches(Some(lsw_sim::HAND_PEAK_M_S))
+    );
+}
+
+#[test]
+fn approaches_peak_within_the_hand_speed_range_or_start_as_early_as_allowed() {
+    for range in [[0.1, 0.2], [0.3, 0.45], [1.0, 1.0]] {
+        let trials = field_approaches(Some(range));
+        assert_eq!(trials.len(), 48);
+        for t in &trials {
+            let peak = peak_closing_speed(t);
+            let start = approach_start(t);
+            assert!(
+                peak >= range[0] * 0.999,
+                "{}: peak {peak} below {range:?}",
+                t.id
+            );
+            // Above the range only where a slower approach would start before 0.15 s.
+            if peak > range[1] * 1.001 {
+                assert!(
+                    (start - 0.15).abs() < 2e-3,
+                    "{}: peak {peak} above {range:?}, starting at {start} s",
+                    t.id
+                );
+            } else {
+                assert!(start >= 0.15 - 2e-3, "{}: starts at {start} s", t.id);
+            }
+        }
+    }
+    // A fixed peak above what any approach needs to fit is every approach's peak.
+    for t in field_approaches(Some([1.0, 1.0])) {
+        let peak = peak_closing_speed(&t);
+        assert!((peak - 1.0).abs() < 1e-3, "{}: peak {peak}", t.id);
+    }
+    // A low range makes the approaches slower than the default's.
+    let mean = |v: &[TrialSpec]| v.iter().map(peak_closing_speed).sum::<f64>() / v.len() as f64;
+    assert!(mean(&field_approaches(Some([0.1, 0.2]))) < mean(&field_approaches(None)));
+}
+
+#[test]
+fn a_bad_hand_speed_range_is_an_error() {
+    for bad in [[0.2, 0.1], [0.0, 0.2], [0.1, f64::NAN], [0.1, 9.0]] {
+        let opt = ScenarioOptions {
+            hand_peak_m_s: Some(bad),
+            ..ScenarioOptions::default()
+        };
+        let r = scenario_trials(&SimConfig::default(), Scenario::FieldStaticArm, 1, &opt);
+        assert!(
+            matches!(r, Err(SimError::InvalidParameter { .. })),
+            "{bad:?}: {r:?}"
+        );
+    }
+}

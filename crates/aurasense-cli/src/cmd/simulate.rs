@@ -3,15 +3,18 @@
 //!
 //! ```text
 //! aurasense simulate --scenario NAME --seed N --out DIR [--trials K] [--days D]
-//!     [--negatives N] [--session S] [--carrier HZ] [--duration S] [--config FILE.toml]
-//!     [--no-progress] [--threads N]
+//!     [--negatives N] [--session S] [--hand-speed LO,HI] [--carrier HZ] [--duration S]
+//!     [--config FILE.toml] [--no-progress] [--threads N]
 //! ```
 //!
 //! `--session S` (default 0) records another session of the same seed: the same rig on
 //! the same days, new trials (their own spec and noise streams, ids tagged `-sS`).
 //! With `--trials 0` a field study gives its obstacle-free recordings alone, so
 //! `--trials 0 --negatives 288 --days 1 --session 1` adds obstacle-free runs to day 1
-//! of the seed's dataset.
+//! of the seed's dataset. `--hand-speed LO,HI` (m/s, default `0.1,0.45`) sets the range
+//! of the hand's peak approach speed in `field-static-arm` and `field-moving-arm`, e.g.
+//! `--session 6 --days 1 --negatives 0 --hand-speed 0.1,0.2` records a session of the
+//! slowest approaches the 3 s recordings hold.
 //!
 //! The behaviour of the former `examples/simulate.rs`, on lsw-sim: the scenario's trial
 //! specs ([`lsw_sim::scenario_trials`]) are simulated ([`lsw_sim::Simulator`]) and
@@ -40,6 +43,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use lsw_hw::{DatasetWriter, MANIFEST_FILE};
 use lsw_sim::TrialSpec;
+use lsw_sim::HAND_PEAK_RANGE_M_S;
 use lsw_sim::{joint_track, recording_meta, track_points, SIMULATION_FILE};
 use lsw_sim::{scenario_trials, Scenario, ScenarioOptions, SimConfig, SimRecording, Simulator};
 use serde::Serialize;
@@ -128,6 +132,13 @@ pub struct Args {
     /// streams, ids tagged `-sS`), e.g. more obstacle-free runs for a training day.
     #[arg(long, value_name = "S", value_parser = parse_count, allow_negative_numbers = true)]
     pub session: Option<u64>,
+
+    /// Range of the hand's peak approach speed in field-static-arm and
+    /// field-moving-arm, m/s, as LO,HI (default 0.1,0.45; LO = HI fixes it). Each
+    /// approach is sped up where needed to start at least 0.15 s into its recording.
+    /// 0.01 <= LO <= HI <= 5.
+    #[arg(long, value_name = "LO,HI", value_parser = parse_speed_range)]
+    pub hand_speed: Option<[f64; 2]>,
 
     /// Carrier frequency, Hz (default 20000 on the aluminium pipe: rod-retreat,
     /// hand-touch, detached-control; the config's carrier_hz, 19000, elsewhere). Must
@@ -263,6 +274,26 @@ fn parse_count(s: &str) -> std::result::Result<u64, String> {
     util::parse_count(s)
 }
 
+/// `LO,HI`: two finite numbers, `LO <= HI`, within [`HAND_PEAK_RANGE_M_S`].
+fn parse_speed_range(s: &str) -> std::result::Result<[f64; 2], String> {
+    let (lo, hi) = s
+        .split_once(',')
+        .ok_or_else(|| format!("{s:?}: expected LO,HI in m/s, e.g. 0.1,0.2"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|e| format!("{v:?} in {s:?}: {e}"))
+    };
+    let (lo, hi) = (num(lo)?, num(hi)?);
+    let (min, max) = HAND_PEAK_RANGE_M_S;
+    if !(lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max) {
+        return Err(format!(
+            "{s:?}: need {min} <= LO <= HI <= {max} m/s (finite numbers)"
+        ));
+    }
+    Ok([lo, hi])
+}
+
 /// Whether `name` is one of the field studies (where `--trials 0` is allowed).
 fn field_study(name: &str) -> bool {
     matches!(
@@ -299,6 +330,17 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         }
         n => n.map_or(0, |n| n as u32),
     };
+    if args.hand_speed.is_some()
+        && !matches!(
+            args.scenario.parse::<Scenario>(),
+            Ok(Scenario::FieldStaticArm | Scenario::FieldMovingArm)
+        )
+    {
+        bail!(
+            "--hand-speed: only field-static-arm and field-moving-arm have hand-held approaches, not {}",
+            args.scenario
+        );
+    }
     if let Some(d) = args.duration {
         let (lo, hi) = DURATION_RANGE_S;
         if !(d.is_finite() && (lo..=hi).contains(&d)) {
@@ -312,6 +354,7 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         negatives_per_day: negatives,
         duration_s: args.duration,
         session,
+        hand_peak_m_s: args.hand_speed,
         ..ScenarioOptions::default()
     })
 }
