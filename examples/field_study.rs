@@ -18,7 +18,10 @@
 //! obstacle-free runs of the static-object kind alone (`--session 4 --trials 0
 //! --negatives 480`: 240 of the repeatable trajectory, 240 random), and a sixth of
 //! obstacle-free runs of the moving-arm kind alone (`--session 5 --trials 0 --negatives
-//! 576`). It then trains on the
+//! 576`), and a seventh of slow approaches alone (`--session 6 --days 1 --negatives 0
+//! --hand-speed 0.1,0.2`: 576, each hand peaking at 10 to 20 cm/s, or faster where the
+//! approach must start 0.15 s into the recording), and an eighth of as many slow
+//! approaches again (`--session 7`, the same flags). It then trains on the
 //! training day and evaluates on the held-out day through the streaming pipeline, for
 //! each of these runs:
 //!
@@ -44,6 +47,10 @@
 //! | `four-channel-balanced-200-tnr` | its model at validation TNR ≥ 99.5 % (`threshold --tnr 0.995`) | the same | day 1 → day 2 |
 //! | `four-channel-motion-negatives-200` | as `four-channel-balanced-200` | the same as `four-channel-balanced`, with the sixth session's 576 obstacle-free runs of the moving-arm kind | day 1 → day 2 |
 //! | `four-channel-motion-negatives-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200` | as `four-channel-balanced-200` | the same as `four-channel-motion-negatives-200`, with the seventh session's 576 slow approaches | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
+//! | `four-channel-more-slow-approaches-200` | as `four-channel-balanced-200` | the same as `four-channel-slow-approaches-200`, with the eighth session's 576 slow approaches | day 1 → day 2 |
+//! | `four-channel-more-slow-approaches-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -54,9 +61,12 @@
 //! at the model's threshold by the obstacle-free datapoints by how near the arm's own
 //! link came (self-detection) and the moving objects' approaches by their standing
 //! wave's amplitude at the end of the datapoint and by the fringes they cross in it
-//! (how weak a wave, and how slow an approach, is still found). They are also written to
-//! `DIR/<run>.json`. `--reuse` keeps datasets and models that already
-//! exist; `--only` picks runs (and simulates only what they need).
+//! (how weak a wave, and how slow an approach, is still found); for a CNN, the same two
+//! approach tables follow on its training day's validation recordings (`eval
+//! --validation`: what its misses look like before any test day). They are also written
+//! to `DIR/<run>.json` (the validation tables as `validation_detection_by_wave`).
+//! `--reuse` keeps datasets and models that already exist; `--only` picks runs (and
+//! simulates only what they need).
 
 mod study;
 
@@ -130,8 +140,12 @@ const SESSION_3_DAY_1: &[&str] = &["--session", "3", "--days", "1"];
 const SESSION_4_DAY_1: &[&str] = &["--session", "4", "--trials", "0", "--days", "1"];
 /// Obstacle-free recordings alone, of a sixth session on day 1.
 const SESSION_5_DAY_1: &[&str] = &["--session", "5", "--trials", "0", "--days", "1"];
+/// The slowest approaches the recordings hold, of a seventh session on day 1.
+const SESSION_6_DAY_1: &[&str] = &["--session", "6", "--days", "1", "--hand-speed", "0.1,0.2"];
+/// As many slow approaches again, of an eighth session on day 1.
+const SESSION_7_DAY_1: &[&str] = &["--session", "7", "--days", "1", "--hand-speed", "0.1,0.2"];
 
-const DATA: [Data; 11] = [
+const DATA: [Data; 13] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -222,6 +236,26 @@ const DATA: [Data; 11] = [
         flags: SESSION_5_DAY_1,
         negatives: Some("576"),
     },
+    // Session 6: as many approaches again on day 1, each hand peaking at 10 to 20 cm/s
+    // (sped up where needed to start 0.15 s into the recording): the slowest the 3 s
+    // recordings hold, with no obstacle-free run.
+    Data {
+        key: "moving-slow-6",
+        dir: "data-moving-slow-6",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_6_DAY_1,
+        negatives: Some("0"),
+    },
+    // Session 7: as many slow approaches again on day 1.
+    Data {
+        key: "moving-slow-7",
+        dir: "data-moving-slow-7",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_7_DAY_1,
+        negatives: Some("0"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -260,16 +294,37 @@ const SESSION_2: &[&str] = &["moving-positives", "static-positives"];
 const SESSION_3: &[&str] = &["moving-positives-3", "static-positives-3"];
 /// The fifth session's obstacle-free runs of the static-object kind.
 const SESSION_4: &[&str] = &["static-negatives-4"];
-/// The sixth session's obstacle-free runs of the moving-arm kind.
-const SESSION_5: &[&str] = &["moving-negatives-5"];
 /// Day 1 with a second session of obstacle-free runs and a third of approaches.
 const MORE_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2];
 /// [`MORE_DATA`] with a fourth session of approaches on day 1.
 const MOST_DATA: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3];
 /// [`MOST_DATA`] with a fifth session of obstacle-free runs of the static-object kind.
 const BALANCED: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3, SESSION_4];
-/// [`BALANCED`] with a sixth session of obstacle-free runs of the moving-arm kind.
-const BALANCED_MOTION: &[&[&str]] = &[MORE_NEGATIVES, SESSION_2, SESSION_3, SESSION_4, SESSION_5];
+/// [`BALANCED`] with a sixth session of obstacle-free runs of the moving-arm kind, in
+/// one part: the datasets of [`MORE_NEGATIVES`] and sessions 2 to 5 (the sixth's is
+/// `moving-negatives-5`), in that order.
+const BALANCED_MOTION_DATA: &[&str] = &[
+    "moving",
+    "static",
+    "moving-negatives",
+    "static-negatives",
+    "moving-positives",
+    "static-positives",
+    "moving-positives-3",
+    "static-positives-3",
+    "static-negatives-4",
+    "moving-negatives-5",
+];
+/// [`BALANCED_MOTION_DATA`] as a run's training data.
+const BALANCED_MOTION: &[&[&str]] = &[BALANCED_MOTION_DATA];
+/// The seventh session's slow approaches.
+const SESSION_6: &[&str] = &["moving-slow-6"];
+/// The eighth session's slow approaches.
+const SESSION_7: &[&str] = &["moving-slow-7"];
+/// [`BALANCED_MOTION`] with a seventh session of slow approaches.
+const SLOW_APPROACHES: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6];
+/// [`SLOW_APPROACHES`] with an eighth session of slow approaches.
+const MORE_SLOW_APPROACHES: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6, SESSION_7];
 
 const LONG: &[&str] = &["--epochs", "80", "--patience", "10", "--cosine", "0.05"];
 /// [`LONG`] for up to 100 epochs with patience 25: on the balanced data the
@@ -318,7 +373,7 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 24] = [
+const RUNS: [Run; 28] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -387,6 +442,28 @@ const RUNS: [Run; 24] = [
     tnr_of(
         "four-channel-motion-negatives-200-tnr",
         "four-channel-motion-negatives-200",
+        "0.995",
+    ),
+    day1(
+        "four-channel-slow-approaches-200",
+        &[LONGEST],
+        SLOW_APPROACHES,
+        MOVING,
+    ),
+    tnr_of(
+        "four-channel-slow-approaches-200-tnr",
+        "four-channel-slow-approaches-200",
+        "0.995",
+    ),
+    day1(
+        "four-channel-more-slow-approaches-200",
+        &[LONGEST],
+        MORE_SLOW_APPROACHES,
+        MOVING,
+    ),
+    tnr_of(
+        "four-channel-more-slow-approaches-200-tnr",
+        "four-channel-more-slow-approaches-200",
         "0.995",
     ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
@@ -516,15 +593,24 @@ fn run(o: Opts) -> Result<()> {
         let train_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let test: Vec<&Path> = test_data.iter().map(PathBuf::as_path).collect();
-        let ev = study::evaluate(&test, &model, test_day, true)?;
+        let ev = study::evaluate(&test, &model, Some(test_day), true)?;
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
         summary["self_detection"] = study::self_detection(&ev, ev.model_threshold)?;
-        summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_threshold)?;
+        summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_threshold, "")?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or(serde_json::Value::Null);
+        // The same approach tables on the training day's validation recordings (a
+        // CNN's; an SVM holds none out): what its misses look like before any test day.
+        if report["classifier"] != "svm" {
+            let train: Vec<&Path> = train_data.iter().map(PathBuf::as_path).collect();
+            let val = study::evaluate(&train, &model, None, true)?;
+            let scope = format!(" of the validation recordings (day {train_day})");
+            summary["validation_detection_by_wave"] =
+                study::detection_by_wave(&val, ev.model_threshold, &scope)?;
+        }
         if report["classifier"] == "svm" {
             println!(
                 "\ntraining {train_s:.0} s (of which fitting {:.1} s: C {}, gamma {:.4}, {} support vectors), evaluation {eval_s:.0} s",

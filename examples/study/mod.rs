@@ -51,16 +51,26 @@ pub fn sim_name(paper: &str) -> String {
 
 /// `aurasense eval --data D... --model MODEL --days DAYS` (with `--no-progress` when
 /// `quiet`), echoed, returning the evaluation itself (scored once, reported at any
-/// threshold).
+/// threshold). With `days` `None`, `--validation` in place of `--days`: the model's
+/// validation recordings of its training days (`data` the folders it was trained on).
 ///
 /// # Errors
 /// The command line's or the evaluation's.
-pub fn evaluate(data: &[&Path], model: &Path, days: &str, quiet: bool) -> Result<Evaluation> {
+pub fn evaluate(
+    data: &[&Path],
+    model: &Path,
+    days: Option<&str>,
+    quiet: bool,
+) -> Result<Evaluation> {
     let mut args: Vec<String> = vec!["eval".into()];
     for d in data {
         args.extend(["--data".into(), s(d)]);
     }
-    args.extend(["--model".into(), s(model), "--days".into(), days.into()]);
+    args.extend(["--model".into(), s(model)]);
+    match days {
+        Some(days) => args.extend(["--days".into(), days.into()]),
+        None => args.push("--validation".into()),
+    }
     if quiet {
         args.push("--no-progress".into());
     }
@@ -352,11 +362,17 @@ struct Approach {
 /// (`wave_pct`) and by the fringes the obstacle crosses in the datapoint (`fringes`:
 /// its closing speed; see [`wave_at_datapoint_end`]), each bin with its TPR, its means
 /// (`mean_wave` a fraction of the carrier) and its misses by object. Recordings without
-/// a simulator config are left out (both lists empty for a real rig's).
+/// a simulator config are left out (both lists empty for a real rig's). `scope` follows
+/// "Moving-object approaches" in the tables' titles (e.g. " of the validation
+/// recordings"; empty for the evaluated days).
 ///
 /// # Errors
 /// A dataset whose `simulation.json` cannot be read.
-pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
+pub fn detection_by_wave(
+    ev: &Evaluation,
+    threshold: f64,
+    scope: &str,
+) -> Result<serde_json::Value> {
     let mut configs: BTreeMap<usize, Option<lsw_sim::SimConfig>> = BTreeMap::new();
     let mut approaches = Vec::new();
     for p in ev.points.iter().filter(|p| p.positive) {
@@ -390,7 +406,7 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         |a| 100.0 * a.wave,
         &WAVE_BINS_PCT,
         &format!(
-            "Moving-object approaches by their standing wave at impact - 0.2 s, threshold {threshold:.3}"
+            "Moving-object approaches{scope} by their standing wave at impact - 0.2 s, threshold {threshold:.3}"
         ),
         "wave (% of carrier)",
     );
@@ -399,7 +415,7 @@ pub fn detection_by_wave(ev: &Evaluation, threshold: f64) -> Result<serde_json::
         |a| a.fringes,
         &FRINGE_BINS,
         &format!(
-            "Moving-object approaches by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
+            "Moving-object approaches{scope} by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
         ),
         "fringes in the datapoint",
     );
@@ -609,9 +625,9 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
         }
     }
     aurasense(&train)?;
-    let ev = evaluate(&[&moving, &stat], &model, "2", false)?;
+    let ev = evaluate(&[&moving, &stat], &model, Some("2"), false)?;
     let mut summary = tables(&ev, "1", "2")?;
-    summary["detection_by_wave"] = detection_by_wave(&ev, ev.model_threshold)?;
+    summary["detection_by_wave"] = detection_by_wave(&ev, ev.model_threshold, "")?;
     ev.write_plots(&plots)?;
     traces(&ev, &plots)?;
     let path = o.out.join("quickstart.json");

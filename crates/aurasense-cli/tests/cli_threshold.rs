@@ -2,7 +2,8 @@
 //! `train --threshold-tnr T` and `aurasense threshold [--tnr T]` against an independent
 //! recomputation from `eval --decisions-out` on the same recordings (the lowest
 //! datapoint score at which the obstacle-free datapoints' TNR is at least `T`), and
-//! every refusal with its message.
+//! every refusal with its message; and `eval --validation`, which scores exactly those
+//! recordings.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
@@ -260,4 +261,55 @@ fn bad_targets_and_other_data_are_refused() {
         json(&m.join("detector.json")),
         json(&f.model.join("detector.json"))
     );
+}
+
+#[test]
+fn eval_on_the_validation_recordings_scores_exactly_the_held_out_ones() {
+    let f = fixture();
+    // independently: the training day's datapoints, kept to report.json's list
+    let mut want = validation_datapoints(&f.model);
+    let out = f.dir.join("validation-decisions.csv");
+    let v: serde_json::Value = serde_json::from_str(&common::eval(
+        &f.data,
+        &f.model,
+        &["--validation", "--json", "--decisions-out", &s(&out)],
+    ))
+    .unwrap();
+    let (_, rows) = common::csv(&out);
+    let mut got: Vec<(f64, bool)> = rows
+        .iter()
+        .map(|r| (r[6].parse().unwrap(), r[3] == "1"))
+        .collect();
+    for v in [&mut want, &mut got] {
+        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    }
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert!((g.0 - w.0).abs() < 1e-12 && g.1 == w.1, "{g:?} vs {w:?}");
+    }
+    let positives = want.iter().filter(|p| p.1).count() as u64;
+    assert_eq!(v["n_positive"].as_u64(), Some(positives));
+    assert_eq!(
+        v["n_negative"].as_u64(),
+        Some(want.len() as u64 - positives)
+    );
+    // not beside --days, and only with the folders the model was trained on
+    let (data, model) = (s(&f.data), s(&f.model));
+    let base = ["eval", "--data", &data, "--model", &model, "--validation"];
+    let o = run(&[&base[..], &["--days", "1"]].concat());
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(
+        !o.status.success() && err.contains("cannot be used with"),
+        "{err}"
+    );
+    let other = f.dir.join("validation-decisions.csv");
+    let err = fails(&[
+        "eval",
+        "--data",
+        &s(&other),
+        "--model",
+        &model,
+        "--validation",
+    ]);
+    assert!(err.contains("the model was trained on"), "{err}");
 }

@@ -4,7 +4,9 @@
 //! code as `detect` and `run`). Datapoints are the paper's: one per approach, the 30
 //! window scores of `[impact − 0.5 s, impact − 0.2 s]`, and the 0.3 s windows of the
 //! obstacle-free recordings (non-overlapping); a datapoint's score is the mean of its 30
-//! window scores, positive when `>= threshold`.
+//! window scores, positive when `>= threshold`. `--validation` evaluates, in place of
+//! `--days`, the recordings the model held out of its training days for validation
+//! (listed in its `report.json`, found in `--data` as `aurasense threshold` finds them).
 //!
 //! The JSON (`--json`, one object on stdout) has: `tpr_static` (approaches of static
 //! objects: every scenario but `field-moving-arm` and `field-static-arm`), `tpr_moving`
@@ -28,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
-use lsw_runtime::{Model, PipelineConfig, Precision};
+use lsw_runtime::{Model, PipelineConfig, Precision, REPORT_FILE};
 use serde_json::json;
 
 use crate::data::{self, Rec};
@@ -50,6 +52,12 @@ pub struct Args {
     /// Days to evaluate (comma-separated, each 1..=30).
     #[arg(long, default_value = "2", value_parser = data::parse_days)]
     pub days: data::Days,
+    /// Evaluate the model's own validation recordings (its report.json's
+    /// `validation_recordings`, held out of its training days) instead of `--days`:
+    /// `--data` must then be the folders it was trained on, in the same order. A CNN
+    /// model only (an SVM holds none out).
+    #[arg(long, conflicts_with = "days")]
+    pub validation: bool,
     /// Decision threshold on the 0.3 s mean score, 0..=1 (default: the model's).
     #[arg(long, conflicts_with = "knee")]
     pub threshold: Option<f64>,
@@ -257,7 +265,14 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
     }
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
-    let recs = data::recordings(&a.data, &a.days.0)?;
+    let recs = if a.validation {
+        let path = a.model.join(REPORT_FILE);
+        let report: serde_json::Value = serde_json::from_str(&util::read_small(&path)?)
+            .with_context(|| format!("{}: invalid JSON", path.display()))?;
+        super::threshold::validation_recordings(&a.data, &report)?
+    } else {
+        data::recordings(&a.data, &a.days.0)?
+    };
     let scored = score_all(&model, &recs, threads, a.precision, a.no_progress)?;
     let fs = model.front_end().sample_rate;
     let ecfg = EvalConfig {

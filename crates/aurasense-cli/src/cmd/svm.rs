@@ -569,6 +569,12 @@ pub fn evaluate(a: &eval::Args, threads: usize) -> Result<Evaluation> {
             a.model.display()
         );
     }
+    if a.validation {
+        bail!(
+            "--validation: model {} is an SVM: it holds no validation recordings out (its C and gamma come from cross-validation); use --days",
+            a.model.display()
+        );
+    }
     if a.precision != Precision::F32 {
         bail!(
             "--precision int8: model {} is an SVM: the precision is the CNN's forward pass",

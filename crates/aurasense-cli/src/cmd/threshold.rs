@@ -52,8 +52,14 @@ pub struct Args {
     pub no_progress: bool,
 }
 
-/// The model's validation recordings among `--data`'s recordings of its training days.
-fn validation_recordings(a: &Args, report: &serde_json::Value) -> Result<Vec<Rec>> {
+/// The model's validation recordings (its `report.json`'s `validation_recordings`)
+/// among the recordings of its training days in `data`, which must be the folders it
+/// was trained on, in the same order (`eval --validation` reads them the same way).
+///
+/// # Errors
+/// A report not written by `train`, no validation recordings, other folders than the
+/// model's, or a listed recording that is not in them.
+pub fn validation_recordings(data: &[PathBuf], report: &serde_json::Value) -> Result<Vec<Rec>> {
     let field = |k: &str| {
         report.get(k).with_context(|| {
             format!("{REPORT_FILE} has no `{k}`: not written by `aurasense train`")
@@ -87,15 +93,15 @@ fn validation_recordings(a: &Args, report: &serde_json::Value) -> Result<Vec<Rec
         .iter()
         .map(|v| v.as_str().context("a dataset that is not a path"))
         .collect::<Result<_>>()?;
-    if trained_on.len() != a.data.len() {
+    if trained_on.len() != data.len() {
         bail!(
             "--data: {} folders given, the model was trained on {} (give the same folders in the same order)",
-            a.data.len(),
+            data.len(),
             trained_on.len()
         );
     }
     // the same folders: recording ids repeat between datasets of one scenario
-    for (given, was) in a.data.iter().zip(&trained_on) {
+    for (given, was) in data.iter().zip(&trained_on) {
         let same = data::shown(given) == *was
             || matches!(
                 (std::fs::canonicalize(given), std::fs::canonicalize(was)),
@@ -108,7 +114,7 @@ fn validation_recordings(a: &Args, report: &serde_json::Value) -> Result<Vec<Rec
             );
         }
     }
-    let recs: Vec<Rec> = data::recordings(&a.data, &days)?
+    let recs: Vec<Rec> = data::recordings(data, &days)?
         .into_iter()
         .filter(|r| names.contains(r.name(true).as_str()))
         .collect();
@@ -138,7 +144,7 @@ pub fn run(a: Args) -> Result<()> {
     let text = util::read_small(&report_path)?;
     let mut report: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("{}: invalid JSON", report_path.display()))?;
-    let val = validation_recordings(&a, &report)?;
+    let val = validation_recordings(&a.data, &report)?;
     if !a.no_progress {
         eprintln!("threshold: scoring {} validation recordings", val.len());
     }
