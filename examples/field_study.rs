@@ -61,10 +61,10 @@
 //! at the model's threshold by the obstacle-free datapoints by how near the arm's own
 //! link came (self-detection) and the moving objects' approaches by their standing
 //! wave's amplitude at the end of the datapoint and by the fringes they cross in it
-//! (how weak a wave, and how slow an approach, is still found); for a CNN, the same two
-//! approach tables follow on its training day's validation recordings (`eval
-//! --validation`: what its misses look like before any test day). They are also written
-//! to `DIR/<run>.json` (the validation tables as `validation_detection_by_wave`).
+//! (how weak a wave, and how slow an approach, is still found); for a CNN, the same three
+//! tables follow on its training day's validation recordings (`eval --validation`: its
+//! errors before any test day). They are also written to `DIR/<run>.json` (the
+//! validation tables as `validation_self_detection` and `validation_detection_by_wave`).
 //! `--reuse` keeps datasets and models that already exist; `--only` picks runs (and
 //! simulates only what they need).
 
@@ -596,18 +596,20 @@ fn run(o: Opts) -> Result<()> {
         let ev = study::evaluate(&test, &model, Some(test_day), true)?;
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
-        summary["self_detection"] = study::self_detection(&ev, ev.model_threshold)?;
+        summary["self_detection"] = study::self_detection(&ev, ev.model_threshold, "")?;
         summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_threshold, "")?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or(serde_json::Value::Null);
-        // The same approach tables on the training day's validation recordings (a
-        // CNN's; an SVM holds none out): what its misses look like before any test day.
+        // The self-detection and approach tables on the training day's validation
+        // recordings (a CNN's; an SVM holds none out): its errors before any test day.
         if report["classifier"] != "svm" {
             let train: Vec<&Path> = train_data.iter().map(PathBuf::as_path).collect();
             let val = study::evaluate(&train, &model, None, true)?;
             let scope = format!(" of the validation recordings (day {train_day})");
+            summary["validation_self_detection"] =
+                study::self_detection(&val, ev.model_threshold, &scope)?;
             summary["validation_detection_by_wave"] =
                 study::detection_by_wave(&val, ev.model_threshold, &scope)?;
         }

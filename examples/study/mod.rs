@@ -240,11 +240,12 @@ pub const OWN_LINK_BINS_M: [f64; 3] = [0.03, 0.05, 0.08];
 
 /// Prints and returns the obstacle-free datapoints and their false positives at
 /// `threshold`, binned by how near the arm's own wrist or hand came to the sensorised
-/// link in the recording (the simulator's self-detection events).
+/// link in the recording (the simulator's self-detection events). `scope` follows
+/// "Obstacle-free datapoints" in the title (empty for the evaluated days).
 ///
 /// # Errors
 /// None today (kept fallible like the other tables).
-pub fn self_detection(ev: &Evaluation, threshold: f64) -> Result<serde_json::Value> {
+pub fn self_detection(ev: &Evaluation, threshold: f64, scope: &str) -> Result<serde_json::Value> {
     // per bin: recordings, recordings with a false positive, datapoints, false positives
     let mut bins = vec![[0u64; 4]; OWN_LINK_BINS_M.len() + 2];
     // per recording: its bin, whether it has a false positive
@@ -283,7 +284,7 @@ pub fn self_detection(ev: &Evaluation, threshold: f64) -> Result<serde_json::Val
     };
     println!(
         "
-Obstacle-free datapoints by the nearest own link in the recording, threshold {threshold:.3}
+Obstacle-free datapoints{scope} by the nearest own link in the recording, threshold {threshold:.3}
 "
     );
     println!("| nearest own link | recordings | with a false positive | datapoints | false positives | TNR (%) |");
