@@ -49,6 +49,7 @@
 //! | `four-channel-motion-negatives-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200` | as `four-channel-balanced-200` | the same as `four-channel-motion-negatives-200`, with the seventh session's 576 slow approaches | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-seed-2` | as `four-channel-slow-approaches-200` with training seed `--seed` + 1 (initialisation, sampling, validation split): the seed's share of a run's figures | the same | day 1 → day 2 |
 //! | `four-channel-more-slow-approaches-200` | as `four-channel-balanced-200` | the same as `four-channel-slow-approaches-200`, with the eighth session's 576 slow approaches | day 1 → day 2 |
 //! | `four-channel-more-slow-approaches-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
@@ -282,6 +283,9 @@ struct Run {
     /// With `model_of`: a copy of that model whose threshold `aurasense threshold
     /// --tnr` chooses again on its validation recordings (`train`'s data, day 1).
     threshold_tnr: Option<&'static str>,
+    /// Added to `--seed` for `train` (initialisation, sampling, the validation split):
+    /// 0 but for a run that repeats another with another training seed.
+    seed_offset: u64,
 }
 
 const MOVING: &[&str] = &["moving", "static"];
@@ -359,6 +363,7 @@ const fn day1(
         test_day: "2",
         model_of: None,
         threshold_tnr: None,
+        seed_offset: 0,
     }
 }
 
@@ -373,7 +378,7 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 28] = [
+const RUNS: [Run; 29] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -455,6 +460,16 @@ const RUNS: [Run; 28] = [
         "four-channel-slow-approaches-200",
         "0.995",
     ),
+    // the same as `four-channel-slow-approaches-200` with the next training seed
+    Run {
+        seed_offset: 1,
+        ..day1(
+            "four-channel-slow-approaches-200-seed-2",
+            &[LONGEST],
+            SLOW_APPROACHES,
+            MOVING,
+        )
+    },
     day1(
         "four-channel-more-slow-approaches-200",
         &[LONGEST],
@@ -563,7 +578,7 @@ fn run(o: Opts) -> Result<()> {
                     "--train-days",
                     base.train_day,
                     "--seed",
-                    &o.seed.to_string(),
+                    &o.seed.wrapping_add(base.seed_offset).to_string(),
                     "--no-progress",
                 ]
                 .iter()
