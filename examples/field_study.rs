@@ -617,9 +617,10 @@ fn run(o: Opts) -> Result<()> {
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or(serde_json::Value::Null);
+        let svm = report["classifier"] == "svm";
         // The self-detection and approach tables on the training day's validation
         // recordings (a CNN's; an SVM holds none out): its errors before any test day.
-        if report["classifier"] != "svm" {
+        if !svm {
             let train: Vec<&Path> = train_data.iter().map(PathBuf::as_path).collect();
             let val = study::evaluate(&train, &model, None, true)?;
             let scope = format!(" of the validation recordings (day {train_day})");
@@ -628,7 +629,7 @@ fn run(o: Opts) -> Result<()> {
             summary["validation_detection_by_wave"] =
                 study::detection_by_wave(&val, ev.model_threshold, &scope)?;
         }
-        if report["classifier"] == "svm" {
+        if svm {
             println!(
                 "\ntraining {train_s:.0} s (of which fitting {:.1} s: C {}, gamma {:.4}, {} support vectors), evaluation {eval_s:.0} s",
                 report["fit_seconds"].as_f64().unwrap_or(f64::NAN),

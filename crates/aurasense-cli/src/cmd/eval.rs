@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
-use lsw_runtime::{Model, PipelineConfig, Precision, REPORT_FILE};
+use lsw_runtime::{Model, PipelineConfig, Precision};
 use serde_json::json;
 
 use crate::data::{self, Rec};
@@ -266,9 +266,7 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
     lsw_nn::set_cpu_threads(threads);
     let model = Model::load(&a.model)?;
     let recs = if a.validation {
-        let path = a.model.join(REPORT_FILE);
-        let report: serde_json::Value = serde_json::from_str(&util::read_small(&path)?)
-            .with_context(|| format!("{}: invalid JSON", path.display()))?;
+        let report = super::threshold::read_report(&a.model)?;
         super::threshold::validation_recordings(&a.data, &report)?
     } else {
         data::recordings(&a.data, &a.days.0)?

@@ -18,7 +18,7 @@
 //! of `report.json`, each atomically; the weights are untouched.
 
 use std::collections::BTreeSet;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use lsw_runtime::{Model, DETECTOR_FILE, REPORT_FILE};
@@ -50,6 +50,16 @@ pub struct Args {
     /// Hide progress output.
     #[arg(long)]
     pub no_progress: bool,
+}
+
+/// A model folder's `report.json`, parsed.
+///
+/// # Errors
+/// A missing, oversized or unreadable file, or one that is not JSON.
+pub fn read_report(model: &Path) -> Result<serde_json::Value> {
+    let path = model.join(REPORT_FILE);
+    let text = util::read_small(&path)?;
+    serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))
 }
 
 /// The model's validation recordings (its `report.json`'s `validation_recordings`)
@@ -141,9 +151,7 @@ pub fn run(a: Args) -> Result<()> {
     let threads = util::threads(a.threads)?;
     let model = Model::load(&a.model)?;
     let report_path = a.model.join(REPORT_FILE);
-    let text = util::read_small(&report_path)?;
-    let mut report: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{}: invalid JSON", report_path.display()))?;
+    let mut report = read_report(&a.model)?;
     let val = validation_recordings(&a.data, &report)?;
     if !a.no_progress {
         eprintln!("threshold: scoring {} validation recordings", val.len());
