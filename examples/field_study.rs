@@ -52,6 +52,10 @@
 //! | `four-channel-slow-approaches-200-seed-2` | as `four-channel-slow-approaches-200` with training seed `--seed` + 1 (initialisation, sampling, validation split): the seed's share of a run's figures | the same | day 1 → day 2 |
 //! | `four-channel-more-slow-approaches-200` | as `four-channel-balanced-200` | the same as `four-channel-slow-approaches-200`, with the eighth session's 576 slow approaches | day 1 → day 2 |
 //! | `four-channel-more-slow-approaches-200-tnr` | its model at validation TNR ≥ 99.5 % | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-guard` | the model of `four-channel-slow-approaches-200` with an own-link guard against self-detection (`aurasense threshold --own-guard 0.03`): its threshold the knee of the day-1 validation datapoints whose own link stays at 3 cm or more, and within 3 cm the lowest threshold that keeps those obstacle-free datapoints at TNR ≥ 99.5 % | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-guard-tnr` | the same guard, its threshold beyond 3 cm the lowest with validation TNR ≥ 99.5 % there (`--tnr 0.995 --own-guard 0.03`) | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-guard-4cm` | the guard of `four-channel-slow-approaches-200-guard` at 4 cm (`--own-guard 0.04`) | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-seed-2-guard`, `four-channel-motion-negatives-200-guard`, `four-channel-more-slow-approaches-200-guard` | the guard of `four-channel-slow-approaches-200-guard` for those runs' models | their data | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -283,6 +287,9 @@ struct Run {
     /// With `model_of`: a copy of that model whose threshold `aurasense threshold
     /// --tnr` chooses again on its validation recordings (`train`'s data, day 1).
     threshold_tnr: Option<&'static str>,
+    /// With `model_of`: a copy of that model whose threshold `aurasense threshold`
+    /// chooses again with an own-link guard of this clearance (`--own-guard`, m).
+    own_guard: Option<&'static str>,
     /// Added to `--seed` for `train` (initialisation, sampling, the validation split):
     /// 0 but for a run that repeats another with another training seed.
     seed_offset: u64,
@@ -363,6 +370,7 @@ const fn day1(
         test_day: "2",
         model_of: None,
         threshold_tnr: None,
+        own_guard: None,
         seed_offset: 0,
     }
 }
@@ -377,8 +385,26 @@ const fn tnr_of(name: &'static str, of: &'static str, tnr: &'static str) -> Run 
     }
 }
 
+/// The own-link guard's clearance, m: the day-1 validation recordings' self-detection
+/// table bins the own link at 3 cm, and nearer than that the obstacle-free datapoints
+/// of `four-channel-motion-negatives-200` and `four-channel-slow-approaches-200` have
+/// most of their false positives.
+const OWN_GUARD_M: &str = "0.03";
+
+/// The model of the day 1 → 2 run `of` with an own-link guard of [`OWN_GUARD_M`]
+/// (`aurasense threshold --own-guard`), its threshold the knee (or with `tnr` the
+/// lowest with that TNR) of the validation datapoints beyond it.
+const fn guard_of(name: &'static str, of: &'static str, tnr: Option<&'static str>) -> Run {
+    Run {
+        model_of: Some(of),
+        threshold_tnr: tnr,
+        own_guard: Some(OWN_GUARD_M),
+        ..day1(name, &[], &[], MOVING)
+    }
+}
+
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 29] = [
+const RUNS: [Run; 35] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -480,6 +506,41 @@ const RUNS: [Run; 29] = [
         "four-channel-more-slow-approaches-200-tnr",
         "four-channel-more-slow-approaches-200",
         "0.995",
+    ),
+    guard_of(
+        "four-channel-slow-approaches-200-guard",
+        "four-channel-slow-approaches-200",
+        None,
+    ),
+    guard_of(
+        "four-channel-slow-approaches-200-guard-tnr",
+        "four-channel-slow-approaches-200",
+        Some("0.995"),
+    ),
+    // the same with a 4 cm guard: day 1's validation datapoints within 3 to 4 cm of
+    // the own link have no false positive either, so day 1 cannot choose between them
+    Run {
+        own_guard: Some("0.04"),
+        ..guard_of(
+            "four-channel-slow-approaches-200-guard-4cm",
+            "four-channel-slow-approaches-200",
+            None,
+        )
+    },
+    guard_of(
+        "four-channel-slow-approaches-200-seed-2-guard",
+        "four-channel-slow-approaches-200-seed-2",
+        None,
+    ),
+    guard_of(
+        "four-channel-motion-negatives-200-guard",
+        "four-channel-motion-negatives-200",
+        None,
+    ),
+    guard_of(
+        "four-channel-more-slow-approaches-200-guard",
+        "four-channel-more-slow-approaches-200",
+        None,
     ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-arm", &[SVM], &[STATIC_ARM], STATIC_ARM),
@@ -587,8 +648,8 @@ fn run(o: Opts) -> Result<()> {
             args.extend(base.flags.concat().iter().map(|x| x.to_string()));
             aurasense(&args)?;
         }
-        let model = match (r.model_of, r.threshold_tnr) {
-            (Some(of), Some(tnr)) => {
+        let model = match r.model_of {
+            Some(of) if r.threshold_tnr.is_some() || r.own_guard.is_some() => {
                 let own = o.out.join(format!("model-{name}"));
                 if !(o.reuse && own.join("detector.json").is_file()) {
                     study::copy_model(&trained_model, &own)
@@ -597,7 +658,13 @@ fn run(o: Opts) -> Result<()> {
                     for d in &train_data {
                         args.extend(["--data".into(), s(d)]);
                     }
-                    args.extend(["--model".into(), s(&own), "--tnr".into(), tnr.into()]);
+                    args.extend(["--model".into(), s(&own)]);
+                    if let Some(tnr) = r.threshold_tnr {
+                        args.extend(["--tnr".into(), tnr.into()]);
+                    }
+                    if let Some(m) = r.own_guard {
+                        args.extend(["--own-guard".into(), m.into()]);
+                    }
                     args.push("--no-progress".into());
                     aurasense(&args)?;
                 }
@@ -611,8 +678,8 @@ fn run(o: Opts) -> Result<()> {
         let ev = study::evaluate(&test, &model, Some(test_day), true)?;
         let eval_s = t1.elapsed().as_secs_f64();
         let mut summary = tables(&ev, train_day, test_day)?;
-        summary["self_detection"] = study::self_detection(&ev, ev.model_threshold, "")?;
-        summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_threshold, "")?;
+        summary["self_detection"] = study::self_detection(&ev, ev.model_cut(), "")?;
+        summary["detection_by_wave"] = study::detection_by_wave(&ev, ev.model_cut(), "")?;
         let report: serde_json::Value = std::fs::read_to_string(model.join("report.json"))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
@@ -625,9 +692,9 @@ fn run(o: Opts) -> Result<()> {
             let val = study::evaluate(&train, &model, None, true)?;
             let scope = format!(" of the validation recordings (day {train_day})");
             summary["validation_self_detection"] =
-                study::self_detection(&val, ev.model_threshold, &scope)?;
+                study::self_detection(&val, ev.model_cut(), &scope)?;
             summary["validation_detection_by_wave"] =
-                study::detection_by_wave(&val, ev.model_threshold, &scope)?;
+                study::detection_by_wave(&val, ev.model_cut(), &scope)?;
         }
         if svm {
             println!(

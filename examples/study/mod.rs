@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use aurasense_cli::cmd::eval::{self, Evaluation};
+use aurasense_cli::cmd::eval::{self, Cut, Evaluation};
 use aurasense_cli::{run_args, Cli, Command};
 use clap::Parser as _;
 
@@ -138,18 +138,18 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
     let own = format!("day-{train_day} threshold");
     let knee = format!("day-{test_day} knee");
     let at = [
-        (own.as_str(), ev.model_threshold, "model"),
-        (knee.as_str(), ev.knee()?, "knee"),
-        ("paper 0.717", lsw_detect::PAPER_THRESHOLD, "given"),
+        (own.as_str(), ev.model_cut(), "model"),
+        (knee.as_str(), Cut::at(ev.knee()?), "knee"),
+        ("paper 0.717", Cut::at(lsw_detect::PAPER_THRESHOLD), "given"),
     ];
     let reports: Vec<serde_json::Value> = at
         .iter()
-        .map(|(_, t, src)| ev.report(*t, src))
+        .map(|(_, cut, src)| ev.report(*cut, src))
         .collect::<Result<_>>()?;
     println!("\nTable I: held-out day {test_day}, 0.3 s datapoints (TPR/TNR in %)\n");
     print!("| | paper |");
-    for (name, t, _) in &at {
-        print!(" {name} ({t:.3}) |");
+    for (name, cut, _) in &at {
+        print!(" {name} ({}) |", cut_label(cut));
     }
     println!("\n| --- | --- |{}", " --- |".repeat(at.len()));
     for (k, (label, key)) in [
@@ -171,7 +171,7 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
     // TNR >= 99.5 % (a threshold no model may choose: it reads the test day)
     let at_995 = match ev.roc.lowest_threshold_for_tnr(0.995) {
         Ok(c) => {
-            let r = ev.report(c.threshold.clamp(0.0, 1.0), "given")?;
+            let r = ev.report(Cut::at(c.threshold.clamp(0.0, 1.0)), "given")?;
             println!(
                 "\nAt the lowest threshold with TNR >= 99.5 % on day {test_day} ({:.3}): TPR static {} %, moving {} %, TNR {} %",
                 c.threshold,
@@ -235,6 +235,19 @@ fn nearest_own_link(rec: &aurasense_cli::data::Rec) -> Option<f64> {
     rest.split(" m").next()?.trim().parse().ok()
 }
 
+/// A decision rule for a table's title: `0.328`, or `0.328, guard 0.851 < 3.0 cm`.
+pub fn cut_label(cut: &Cut) -> String {
+    match cut.guard {
+        None => format!("{:.3}", cut.threshold),
+        Some(g) => format!(
+            "{:.3}, guard {:.3} < {:.1} cm",
+            cut.threshold,
+            g.threshold,
+            100.0 * g.clearance_m
+        ),
+    }
+}
+
 /// Own-link distances (m) that split the negatives in [`self_detection`].
 pub const OWN_LINK_BINS_M: [f64; 3] = [0.03, 0.05, 0.08];
 
@@ -245,7 +258,7 @@ pub const OWN_LINK_BINS_M: [f64; 3] = [0.03, 0.05, 0.08];
 ///
 /// # Errors
 /// None today (kept fallible like the other tables).
-pub fn self_detection(ev: &Evaluation, threshold: f64, scope: &str) -> Result<serde_json::Value> {
+pub fn self_detection(ev: &Evaluation, cut: Cut, scope: &str) -> Result<serde_json::Value> {
     // per bin: recordings, recordings with a false positive, datapoints, false positives
     let mut bins = vec![[0u64; 4]; OWN_LINK_BINS_M.len() + 2];
     // per recording: its bin, whether it has a false positive
@@ -258,7 +271,7 @@ pub fn self_detection(ev: &Evaluation, threshold: f64, scope: &str) -> Result<se
                 .position(|&edge| d < edge)
                 .unwrap_or(OWN_LINK_BINS_M.len()),
         };
-        let fp = p.score >= threshold;
+        let fp = cut.hit(p);
         recordings.entry(p.trial).or_insert((b, false)).1 |= fp;
         bins[b][2] += 1;
         bins[b][3] += u64::from(fp);
@@ -284,8 +297,9 @@ pub fn self_detection(ev: &Evaluation, threshold: f64, scope: &str) -> Result<se
     };
     println!(
         "
-Obstacle-free datapoints{scope} by the nearest own link in the recording, threshold {threshold:.3}
-"
+Obstacle-free datapoints{scope} by the nearest own link in the recording, threshold {}
+",
+        cut_label(&cut)
     );
     println!("| nearest own link | recordings | with a false positive | datapoints | false positives | TNR (%) |");
     println!("| --- | --- | --- | --- | --- | --- |");
@@ -369,11 +383,7 @@ struct Approach {
 ///
 /// # Errors
 /// A dataset whose `simulation.json` cannot be read.
-pub fn detection_by_wave(
-    ev: &Evaluation,
-    threshold: f64,
-    scope: &str,
-) -> Result<serde_json::Value> {
+pub fn detection_by_wave(ev: &Evaluation, cut: Cut, scope: &str) -> Result<serde_json::Value> {
     let mut configs: BTreeMap<usize, Option<lsw_sim::SimConfig>> = BTreeMap::new();
     let mut approaches = Vec::new();
     for p in ev.points.iter().filter(|p| p.positive) {
@@ -399,7 +409,7 @@ pub fn detection_by_wave(
             distance_m,
             fringes,
             object: rec.meta.object.clone().unwrap_or_default(),
-            detected: p.score >= threshold,
+            detected: cut.hit(p),
         });
     }
     let by_wave = binned(
@@ -407,7 +417,8 @@ pub fn detection_by_wave(
         |a| 100.0 * a.wave,
         &WAVE_BINS_PCT,
         &format!(
-            "Moving-object approaches{scope} by their standing wave at impact - 0.2 s, threshold {threshold:.3}"
+            "Moving-object approaches{scope} by their standing wave at impact - 0.2 s, threshold {}",
+            cut_label(&cut)
         ),
         "wave (% of carrier)",
     );
@@ -416,7 +427,8 @@ pub fn detection_by_wave(
         |a| a.fringes,
         &FRINGE_BINS,
         &format!(
-            "Moving-object approaches{scope} by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {threshold:.3}"
+            "Moving-object approaches{scope} by the fringes they cross in the datapoint (half wavelengths; / 0.3 s is the mean fringe rate), threshold {}",
+            cut_label(&cut)
         ),
         "fringes in the datapoint",
     );
@@ -628,7 +640,7 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
     aurasense(&train)?;
     let ev = evaluate(&[&moving, &stat], &model, Some("2"), false)?;
     let mut summary = tables(&ev, "1", "2")?;
-    summary["detection_by_wave"] = detection_by_wave(&ev, ev.model_threshold, "")?;
+    summary["detection_by_wave"] = detection_by_wave(&ev, ev.model_cut(), "")?;
     ev.write_plots(&plots)?;
     traces(&ev, &plots)?;
     let path = o.out.join("quickstart.json");

@@ -175,7 +175,9 @@ pub fn own_track(rec: &Rec) -> Result<OwnTrack> {
 }
 
 /// Runs a recording's samples `x` through the streaming pipeline, with its own-link
-/// clearance as the second input when the model needs it.
+/// clearance as the second input when the model needs it (own-link channels), its
+/// detector does (an own-link guard), or `clearance` asks for every window's
+/// clearance ([`RecordingRun::clearances`]).
 ///
 /// # Errors
 /// As [`own_track`] and [`offline::run_samples`].
@@ -184,9 +186,11 @@ pub fn run_recording(
     x: Vec<f32>,
     model: &Model,
     cfg: &PipelineConfig,
+    clearance: bool,
 ) -> Result<RecordingRun> {
     let fs = rec.meta.sample_rate;
-    let run = if model.config().needs_own() {
+    let detector = cfg.detector.as_ref().unwrap_or(&model.detector().detector);
+    let run = if clearance || model.config().needs_own() || detector.own_guard.is_some() {
         let own = own_track(rec)?;
         offline::run_samples_with_own(x, fs, model, cfg, Box::new(own))
     } else {

@@ -166,7 +166,7 @@ fn eval_json_and_csvs_agree_with_each_other_and_the_protocol() {
     let (dh, drows) = csv(&d);
     assert_eq!(
         dh,
-        "recording,object,motion,label,start_s,end_s,mean_score,decision"
+        "recording,object,motion,label,start_s,end_s,mean_score,decision,clearance_m"
     );
     assert_eq!(drows.len() as u64, tp + fn_ + tn + fp);
     assert_eq!(

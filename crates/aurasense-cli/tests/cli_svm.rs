@@ -64,7 +64,7 @@ fn csv(path: &Path) -> Vec<Vec<String>> {
     let (header, rows) = common::csv(path);
     assert_eq!(
         header,
-        "recording,object,motion,label,start_s,end_s,mean_score,decision"
+        "recording,object,motion,label,start_s,end_s,mean_score,decision,clearance_m"
     );
     rows
 }
@@ -368,7 +368,9 @@ fn the_evaluation_api_serves_an_svm() {
     assert!(ev.scored.iter().all(|x| x.trial.scores.is_empty()));
     assert_eq!(ev.points.iter().filter(|p| p.positive).count(), 24);
     let knee = ev.knee().unwrap();
-    let r = ev.report(knee, "knee").unwrap();
+    let r = ev
+        .report(aurasense_cli::cmd::eval::Cut::at(knee), "knee")
+        .unwrap();
     assert!(r["window_auc"].is_null());
     assert!(ev.write_windows(&f.dir.join("api-w.csv")).is_err());
     assert!(!f.dir.join("api-w.csv").exists());

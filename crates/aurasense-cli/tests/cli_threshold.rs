@@ -46,10 +46,36 @@ fn fails(args: &[&str]) -> String {
     String::from_utf8(out.stderr).unwrap()
 }
 
+/// `aurasense threshold --model MODEL --data FIXTURE EXTRA... --no-progress`, which must
+/// succeed: its stdout.
+fn choose(model: &Path, extra: &[&str]) -> String {
+    let (model, data) = (s(model), s(&fixture().data));
+    let mut args = vec!["threshold", "--model", &model, "--data", &data];
+    args.extend_from_slice(extra);
+    args.push("--no-progress");
+    common::ok(&args)
+}
+
+/// `eval --decisions-out` of `model` on the fixture's data with `days` (the days'
+/// flag), into `PREFIX-MODEL.csv`: its header and rows.
+fn decisions(model: &Path, prefix: &str, days: &[&str]) -> (String, Vec<Vec<String>>) {
+    let f = fixture();
+    let out = f.dir.join(format!(
+        "{prefix}-{}.csv",
+        model.file_name().unwrap().to_str().unwrap()
+    ));
+    let path = s(&out);
+    common::eval(
+        &f.data,
+        model,
+        &[days, &["--decisions-out", &path]].concat(),
+    );
+    common::csv(&out)
+}
+
 /// The validation recordings' datapoints, independently: `eval --decisions-out` on the
 /// training day, kept to the recordings `report.json` lists.
 fn validation_datapoints(model: &Path) -> Vec<(f64, bool)> {
-    let f = fixture();
     let report = json(&model.join("report.json"));
     let names: Vec<String> = report["validation_recordings"]
         .as_array()
@@ -59,16 +85,7 @@ fn validation_datapoints(model: &Path) -> Vec<(f64, bool)> {
         .map(|v| v.as_str().unwrap().trim_start_matches("0/").to_string())
         .collect();
     assert!(!names.is_empty());
-    let decisions = f.dir.join(format!(
-        "decisions-{}.csv",
-        model.file_name().unwrap().to_str().unwrap()
-    ));
-    common::eval(
-        &f.data,
-        model,
-        &["--days", "1", "--decisions-out", &s(&decisions)],
-    );
-    let (header, rows) = common::csv(&decisions);
+    let (header, rows) = decisions(model, "decisions", &["--days", "1"]);
     assert!(header.starts_with("recording,object,motion,label,start_s,end_s,mean_score"));
     let points: Vec<(f64, bool)> = rows
         .iter()
@@ -160,14 +177,7 @@ fn threshold_chooses_on_the_validation_recordings_by_rule() {
     assert!(chosen >= 1);
     // without --tnr: the knee again, exactly as train chose it
     let m = copy_model("knee");
-    common::ok(&[
-        "threshold",
-        "--model",
-        &s(&m),
-        "--data",
-        &s(&f.data),
-        "--no-progress",
-    ]);
+    choose(&m, &[]);
     assert_eq!(json(&m.join("detector.json")), trained);
 }
 
@@ -312,4 +322,143 @@ fn eval_on_the_validation_recordings_scores_exactly_the_held_out_ones() {
         "--validation",
     ]);
     assert!(err.contains("the model was trained on"), "{err}");
+}
+
+/// The validation datapoints of a guarded model with their least own-link clearance:
+/// `(score, positive, clearance_m, decision)` from `eval --decisions-out` on the
+/// training day, kept to the recordings `report.json` lists.
+fn guarded_validation_datapoints(model: &Path) -> Vec<(f64, bool, f64, bool)> {
+    let (header, rows) = decisions(model, "guarded", &["--validation"]);
+    assert!(header.ends_with(",decision,clearance_m"), "{header}");
+    rows.iter()
+        .map(|r| {
+            (
+                r[6].parse().unwrap(),
+                r[3] == "1",
+                r[8].parse().unwrap(),
+                r[7] == "1",
+            )
+        })
+        .collect()
+}
+
+/// The knee of `(score, positive)` points, independently: the score closest to
+/// `(fpr, tpr) = (0, 1)` as a threshold, the highest of ties.
+fn knee_of(points: &[(f64, bool)]) -> f64 {
+    let pos = points.iter().filter(|p| p.1).count() as f64;
+    let neg = points.iter().filter(|p| !p.1).count() as f64;
+    let mut candidates: Vec<f64> = points.iter().map(|p| p.0).collect();
+    candidates.sort_by(|a, b| b.total_cmp(a));
+    candidates.dedup();
+    let mut best = (f64::INFINITY, f64::NAN);
+    for t in candidates {
+        let tpr = points.iter().filter(|p| p.1 && p.0 >= t).count() as f64 / pos;
+        let fpr = points.iter().filter(|p| !p.1 && p.0 >= t).count() as f64 / neg;
+        let d = fpr.hypot(1.0 - tpr);
+        if d < best.0 {
+            best = (d, t);
+        }
+    }
+    best.1
+}
+
+#[test]
+fn an_own_link_guard_is_chosen_on_the_validation_datapoints_by_their_clearance() {
+    let f = fixture();
+    let guard_with = |m: &Path, clearance: &str| -> serde_json::Value {
+        serde_json::from_str(&choose(m, &["--own-guard", clearance, "--json"])).unwrap()
+    };
+    // a guard of 1 mm reaches no datapoint: the knee as train chose it, the guard's
+    // threshold the same; and it gives every datapoint's clearance
+    let probe = copy_model("guard-probe");
+    guard_with(&probe, "0.001");
+    let trained = json(&f.model.join("detector.json"));
+    let det = json(&probe.join("detector.json"));
+    assert_eq!(
+        det["detector"]["threshold"],
+        trained["detector"]["threshold"]
+    );
+    assert_eq!(
+        det["detector"]["own_guard"]["threshold"],
+        trained["detector"]["threshold"]
+    );
+    let all = guarded_validation_datapoints(&probe);
+    // a guard just below the approaches' least clearance: they stay beyond it, some
+    // obstacle-free datapoints of the fixture's trajectory fall within
+    let clearance = all
+        .iter()
+        .filter(|p| p.1)
+        .map(|p| p.2)
+        .fold(f64::INFINITY, f64::min);
+    let m = copy_model("guard");
+    let out = guard_with(&m, &clearance.to_string());
+    let det = json(&m.join("detector.json"));
+    let (far, guard) = (
+        det["detector"]["threshold"].as_f64().unwrap(),
+        det["detector"]["own_guard"]["threshold"].as_f64().unwrap(),
+    );
+    assert_eq!(
+        det["detector"]["own_guard"]["clearance_m"].as_f64(),
+        Some(clearance)
+    );
+    assert_eq!(det["threshold_source"], "validation_knee");
+    // independently, on the same datapoints with their clearance
+    let points = guarded_validation_datapoints(&m);
+    let (near, beyond): (Vec<&(f64, bool, f64, bool)>, Vec<_>) =
+        points.iter().partition(|p| p.2 < clearance);
+    let near_neg: Vec<f64> = near.iter().filter(|p| !p.1).map(|p| p.0).collect();
+    assert!(!near_neg.is_empty(), "the fixture's own link comes nearer");
+    let want_far = knee_of(&beyond.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
+    assert_eq!(far, want_far);
+    // within it: just above the highest obstacle-free score (TNR 99.5 % of fewer than
+    // 200 datapoints admits none), and never below the far threshold
+    let top = near_neg.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!(guard >= far && guard > top, "{guard} vs {top}, far {far}");
+    assert!(guard == far || guard - top < 1e-12, "{guard} vs {top}");
+    assert_eq!(
+        out["own_guard"]["near_negatives"].as_u64(),
+        Some(near_neg.len() as u64)
+    );
+    assert_eq!(out["own_guard"]["near_false_positives"].as_u64(), Some(0));
+    // eval decides by the guard: each datapoint against its own threshold
+    for p in &points {
+        let at = if p.2 < clearance { guard } else { far };
+        assert_eq!(p.3, p.0 >= at, "{p:?}");
+    }
+    // train --own-guard makes the same choice (training is deterministic)
+    let trained = f.dir.join("trained-guard");
+    assert!(
+        guard > far,
+        "the guard raises the threshold here: {guard} vs {far}"
+    );
+    common::train_tiny(&f.data, &trained, &["--own-guard", &clearance.to_string()]);
+    assert_eq!(json(&trained.join("detector.json")), det);
+    // choosing again without the flag removes the guard
+    choose(&m, &[]);
+    assert_eq!(
+        json(&m.join("detector.json")),
+        json(&f.model.join("detector.json"))
+    );
+    // bad guards are refused before anything is read or written
+    let base = ["threshold", "--model", &s(&m), "--data", &s(&f.data)];
+    for bad in ["0", "-0.01", "1.5", "NaN"] {
+        let flag = format!("--own-guard={bad}");
+        let err = fails(&[&base[..], &[&flag]].concat());
+        assert!(
+            err.contains("--own-guard") && err.contains("at most 1 m"),
+            "{err}"
+        );
+    }
+    let err = fails(&[&base[..], &["--own-guard", "0.05", "--guard-tnr", "0"]].concat());
+    assert!(err.contains("--guard-tnr 0"), "{err}");
+    let o = run(&[&base[..], &["--guard-tnr", "0.9"]].concat());
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8(o.stderr).unwrap().contains("--own-guard"),
+        "--guard-tnr needs --own-guard"
+    );
+    assert_eq!(
+        json(&m.join("detector.json")),
+        json(&f.model.join("detector.json"))
+    );
 }

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_threshold, DetectError, Result};
+use crate::error::{check_clearance, check_threshold, DetectError, Result};
 
 /// The paper's classifier window, 0.01 s (960 samples at 96 kHz).
 pub const PAPER_WINDOW_S: f64 = 0.01;
@@ -20,6 +20,31 @@ pub const PAPER_THRESHOLD: f64 = 0.717;
 pub const PAPER_RESPONSE_TIME_S: f64 = 0.150;
 /// Most windows a detector averages or hops over (1000 s at 0.01 s windows).
 pub const MAX_DETECTOR_WINDOWS: usize = 100_000;
+/// The largest own-link guard clearance, m ([`OwnGuard::clearance_m`]): a guard wider
+/// than the whole arm's reach guards everything.
+pub const MAX_GUARD_CLEARANCE_M: f64 = 1.0;
+
+/// A higher threshold while the arm's own links are near the sensorised link, against
+/// self-detection.
+///
+/// The arm's own wrist or hand, folded close to the sensorised link, forms the same
+/// standing wave as an obstacle, so the sound alone can hardly tell the two apart.
+/// The robot knows its joint angles and, through its geometry, how near its own links
+/// are (the clearance; `lsw-hw`'s `SelfModel`). With a guard, a decision whose 0.3 s
+/// window saw a clearance below [`OwnGuard::clearance_m`] at any of its score windows
+/// is taken at [`OwnGuard::threshold`] instead of [`DetectorConfig::threshold`].
+///
+/// The price is sensitivity: an obstacle that approaches while the own links are that
+/// near must score higher to stop the arm. The paper has no guard; the default is none.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OwnGuard {
+    /// The clearance below which the guard applies, m, in `(0, MAX_GUARD_CLEARANCE_M]`.
+    pub clearance_m: f64,
+    /// The threshold on the mean score while it applies, in
+    /// `[DetectorConfig::threshold, 1]`.
+    pub threshold: f64,
+}
 
 /// When a stopped detector may clear (re-arm) again.
 ///
@@ -68,6 +93,11 @@ pub struct DetectorConfig {
     pub hold_s: f64,
     /// The re-arm rule (default: clear at the first decision below the threshold).
     pub rearm: Rearm,
+    /// A higher threshold while the arm's own links are near (default: none, the
+    /// paper's detector). A guarded detector needs the own-link clearance beside every
+    /// score ([`crate::MeanDetector::step_with_clearance`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub own_guard: Option<OwnGuard>,
 }
 
 impl Default for DetectorConfig {
@@ -79,6 +109,7 @@ impl Default for DetectorConfig {
             threshold: PAPER_THRESHOLD,
             hold_s: 0.0,
             rearm: Rearm::BelowThreshold,
+            own_guard: None,
         }
     }
 }
@@ -142,7 +173,49 @@ impl DetectorConfig {
                 }
             }
         }
+        if let Some(g) = self.own_guard {
+            if !(g.clearance_m.is_finite()
+                && g.clearance_m > 0.0
+                && g.clearance_m <= MAX_GUARD_CLEARANCE_M)
+            {
+                return Err(DetectError::invalid(
+                    "own_guard.clearance_m",
+                    g.clearance_m,
+                    format!("must be finite, > 0 and at most {MAX_GUARD_CLEARANCE_M} m"),
+                ));
+            }
+            check_threshold(g.threshold)?;
+            if g.threshold < self.threshold {
+                return Err(DetectError::invalid(
+                    "own_guard.threshold",
+                    g.threshold,
+                    format!(
+                        "must not be below the threshold {} (a guard raises it)",
+                        self.threshold
+                    ),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The threshold a decision is taken at, given the least own-link clearance its
+    /// window saw (m; `None` when none is known).
+    ///
+    /// # Errors
+    /// [`DetectError::MissingClearance`] for a guarded detector without a clearance,
+    /// [`DetectError::InvalidParameter`] for a negative or NaN clearance.
+    pub fn threshold_at(&self, clearance_m: Option<f64>) -> Result<f64> {
+        let Some(g) = self.own_guard else {
+            return Ok(self.threshold);
+        };
+        let c = clearance_m.ok_or(DetectError::MissingClearance)?;
+        check_clearance(c)?;
+        Ok(if c < g.clearance_m {
+            g.threshold
+        } else {
+            self.threshold
+        })
     }
 
     /// The detector window N * window_s in seconds (paper: 0.3 s).

@@ -26,7 +26,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::{DetectorConfig, Rearm};
-use crate::error::{check_probabilities, Result};
+use crate::error::{check_clearance, check_probabilities, DetectError, Result};
 
 /// What changed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -61,6 +61,9 @@ pub struct Decision {
     pub time_s: f64,
     /// The mean of the last `n_windows` scores.
     pub mean: f64,
+    /// The threshold the decision was taken at: the config's, or its
+    /// [`OwnGuard::threshold`](crate::OwnGuard::threshold) while the guard applied.
+    pub threshold: f64,
     /// Whether `mean >= threshold`.
     pub positive: bool,
 }
@@ -226,7 +229,10 @@ enum Phase {
 
 /// The paper's detector: the mean of the last N window scores, decided every hop.
 ///
-/// Scores must be probabilities in `[0, 1]` (the classifier's sigmoid output).
+/// Scores must be probabilities in `[0, 1]` (the classifier's sigmoid output). With an
+/// own-link guard ([`DetectorConfig::own_guard`]) it also takes the arm's own-link
+/// clearance beside every score ([`MeanDetector::step_with_clearance`],
+/// [`MeanDetector::process_with_clearance`]).
 ///
 /// ```
 /// use lsw_detect::{Detector, DetectorConfig, EventKind, MeanDetector};
@@ -250,6 +256,9 @@ enum Phase {
 pub struct MeanDetector {
     config: DetectorConfig,
     ring: Vec<f32>,
+    /// The own-link clearance beside each score of `ring` (same slots), m; empty
+    /// without an own-link guard.
+    clearance: Vec<f64>,
     /// Next slot to write; when the ring is full it also holds the oldest score.
     head: usize,
     filled: usize,
@@ -270,6 +279,11 @@ impl MeanDetector {
         Ok(Self {
             config: config.clone(),
             ring: vec![0.0; config.n_windows],
+            clearance: if config.own_guard.is_some() {
+                vec![f64::INFINITY; config.n_windows]
+            } else {
+                Vec::new()
+            },
             head: 0,
             filled: 0,
             consumed: 0,
@@ -295,16 +309,99 @@ impl MeanDetector {
     ///
     /// # Errors
     /// [`DetectError::NonFiniteScore`](crate::DetectError::NonFiniteScore) or [`DetectError::ScoreOutOfRange`](crate::DetectError::ScoreOutOfRange); the score is
-    /// then not consumed.
+    /// then not consumed. [`DetectError::MissingClearance`](crate::DetectError::MissingClearance)
+    /// for a detector with an own-link guard (use [`MeanDetector::step_with_clearance`]).
     pub fn step(&mut self, score: f32) -> Result<Option<(Decision, Option<Event>)>> {
+        self.check_unguarded()?;
         check_probabilities(std::slice::from_ref(&score))?;
-        Ok(self.step_checked(score))
+        Ok(self.step_checked(score, f64::INFINITY))
     }
 
-    /// [`MeanDetector::step`] for a score already known to be in `[0, 1]`.
-    fn step_checked(&mut self, score: f32) -> Option<(Decision, Option<Event>)> {
+    /// [`MeanDetector::step`] with the arm's own-link clearance (m) during the score's
+    /// window, for a detector with an [`OwnGuard`](crate::OwnGuard): a decision is
+    /// taken at the guard's threshold when any of the windows it averages saw a
+    /// clearance below the guard's. A detector without a guard ignores the clearance.
+    ///
+    /// ```
+    /// use lsw_detect::{DetectorConfig, MeanDetector, OwnGuard};
+    ///
+    /// let config = DetectorConfig {
+    ///     threshold: 0.3,
+    ///     own_guard: Some(OwnGuard { clearance_m: 0.03, threshold: 0.9 }),
+    ///     ..DetectorConfig::default()
+    /// };
+    /// let mut det = MeanDetector::new(&config)?;
+    /// // 0.3 s of a mean of 0.5 with the own hand 2 cm away: below the guard's 0.9
+    /// let mut last = None;
+    /// for _ in 0..30 {
+    ///     last = det.step_with_clearance(0.5, 0.02)?;
+    /// }
+    /// let (decision, event) = last.ok_or(lsw_detect::DetectError::Empty { what: "decisions" })?;
+    /// assert_eq!((decision.threshold, decision.positive, event), (0.9, false, None));
+    /// # Ok::<(), lsw_detect::DetectError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`MeanDetector::step`], and [`DetectError::InvalidParameter`](crate::DetectError::InvalidParameter)
+    /// for a negative or NaN clearance; the score is then not consumed.
+    pub fn step_with_clearance(
+        &mut self,
+        score: f32,
+        clearance_m: f64,
+    ) -> Result<Option<(Decision, Option<Event>)>> {
+        check_probabilities(std::slice::from_ref(&score))?;
+        check_clearance(clearance_m)?;
+        Ok(self.step_checked(score, clearance_m))
+    }
+
+    /// [`Detector::process`] with the own-link clearance beside every score (see
+    /// [`MeanDetector::step_with_clearance`]).
+    ///
+    /// # Errors
+    /// [`DetectError::LengthMismatch`](crate::DetectError::LengthMismatch) when the
+    /// slices differ in length, and as [`MeanDetector::step_with_clearance`]; nothing
+    /// is consumed then.
+    pub fn process_with_clearance(
+        &mut self,
+        scores: &[f32],
+        clearance_m: &[f64],
+        events: &mut dyn EventSink,
+    ) -> Result<()> {
+        if clearance_m.len() != scores.len() {
+            return Err(DetectError::LengthMismatch {
+                name: "clearance_m",
+                expected: scores.len(),
+                got: clearance_m.len(),
+            });
+        }
+        check_probabilities(scores)?;
+        for &c in clearance_m {
+            check_clearance(c)?;
+        }
+        for (&x, &c) in scores.iter().zip(clearance_m) {
+            if let Some((_, Some(e))) = self.step_checked(x, c) {
+                events.event(e);
+            }
+        }
+        Ok(())
+    }
+
+    fn check_unguarded(&self) -> Result<()> {
+        if self.config.own_guard.is_some() {
+            Err(DetectError::MissingClearance)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// [`MeanDetector::step`] for a score already known to be in `[0, 1]` and a
+    /// clearance known to be `>= 0`.
+    fn step_checked(&mut self, score: f32, clearance_m: f64) -> Option<(Decision, Option<Event>)> {
         let n = self.ring.len();
         self.ring[self.head] = score;
+        if !self.clearance.is_empty() {
+            self.clearance[self.head] = clearance_m;
+        }
         self.head = if self.head + 1 == n { 0 } else { self.head + 1 };
         if self.filled < n {
             self.filled += 1;
@@ -315,12 +412,17 @@ impl MeanDetector {
         }
         self.next_decision += self.config.hop_windows as u64;
         let mean = self.mean();
+        let threshold = match self.config.own_guard {
+            Some(g) if self.clearance.iter().any(|&c| c < g.clearance_m) => g.threshold,
+            _ => self.config.threshold,
+        };
         let k = self.consumed;
         let decision = Decision {
             index: k,
             time_s: k as f64 * self.config.window_s,
             mean,
-            positive: mean >= self.config.threshold,
+            threshold,
+            positive: mean >= threshold,
         };
         self.last_decision = Some(decision);
         let event = self.decide(&decision);
@@ -396,13 +498,15 @@ impl Detector for MeanDetector {
     }
 
     fn check_block(&self, input: &[f32]) -> Result<()> {
+        self.check_unguarded()?;
         check_probabilities(input)
     }
 
     fn process(&mut self, input: &[f32], events: &mut dyn EventSink) -> Result<()> {
+        self.check_unguarded()?;
         check_probabilities(input)?;
         for &x in input {
-            if let Some((_, Some(e))) = self.step_checked(x) {
+            if let Some((_, Some(e))) = self.step_checked(x, f64::INFINITY) {
                 events.event(e);
             }
         }
@@ -411,6 +515,7 @@ impl Detector for MeanDetector {
 
     fn reset(&mut self) {
         self.ring.fill(0.0);
+        self.clearance.fill(f64::INFINITY);
         self.head = 0;
         self.filled = 0;
         self.consumed = 0;

@@ -111,6 +111,13 @@ pub enum DetectError {
         /// What went wrong.
         cause: Box<DetectError>,
     },
+    /// A detector with an own-link guard ([`crate::OwnGuard`]) was given a score
+    /// without the arm's own-link clearance.
+    #[error(
+        "the detector has an own-link guard: it needs the arm's own-link clearance beside \
+         every score"
+    )]
+    MissingClearance,
     /// An error from the signal-processing layer (the CUSUM detector).
     #[error(transparent)]
     Dsp(#[from] lsw_dsp::DspError),
@@ -208,5 +215,18 @@ pub(crate) fn check_threshold(threshold: f64) -> Result<()> {
         Ok(())
     } else {
         Err(DetectError::ThresholdOutOfRange { value: threshold })
+    }
+}
+
+/// A clearance must be a finite distance `>= 0` in metres (`+inf`: nothing near).
+pub(crate) fn check_clearance(clearance_m: f64) -> Result<()> {
+    if clearance_m >= 0.0 {
+        Ok(())
+    } else {
+        Err(DetectError::invalid(
+            "clearance_m",
+            clearance_m,
+            "must be >= 0 m (+inf: no own link near)",
+        ))
     }
 }

@@ -26,7 +26,11 @@
 //! A datapoint's score is [`window_mean`] of its 30 window scores, and it is positive
 //! when the score is `>= threshold`: the same arithmetic as the streaming
 //! [`MeanDetector`], so an evaluation window that falls on the detector's 0.1 s grid
-//! gets the detector's decision bit for bit.
+//! gets the detector's decision bit for bit. With an own-link guard
+//! ([`crate::OwnGuard`]) a datapoint whose least own-link clearance
+//! ([`TrialScores::clearance_m`]) is below the guard's is decided at the guard's
+//! threshold, as the detector decides; the ROC, AUC and threshold choices stay those
+//! of the scores alone.
 //!
 //! # Streaming metrics
 //!
@@ -78,6 +82,12 @@ pub struct TrialScores {
     pub start_s: f64,
     /// One probability in `[0, 1]` per consecutive `window_s` window.
     pub scores: Vec<f32>,
+    /// The arm's own-link clearance during each score window (m, its least value over
+    /// the window; `+inf` for none near), one per score: what a detector with an
+    /// [`OwnGuard`](crate::OwnGuard) decides by. `None` when unknown (a guarded
+    /// detector then cannot be evaluated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance_m: Option<Vec<f64>>,
 }
 
 /// Parameters of the evaluation, with the paper's values as defaults.
@@ -259,7 +269,20 @@ fn check_trial(t: &TrialScores) -> Result<()> {
     check_probabilities(&t.scores).map_err(|e| DetectError::InTrial {
         trial: t.trial.id.clone(),
         cause: Box::new(e),
-    })
+    })?;
+    if let Some(c) = &t.clearance_m {
+        if c.len() != t.scores.len() {
+            return Err(bad(format!(
+                "{} clearances for {} scores (one per score window)",
+                c.len(),
+                t.scores.len()
+            )));
+        }
+        if let Some(x) = c.iter().find(|x| x.is_nan() || **x < 0.0) {
+            return Err(bad(format!("own-link clearance {x} m is not >= 0")));
+        }
+    }
+    Ok(())
 }
 
 /// The positive window of an approach: the 30 score windows from 0.5 s to 0.2 s before
@@ -272,7 +295,7 @@ fn check_trial(t: &TrialScores) -> Result<()> {
 ///     id: "t".into(), scenario: "s".into(), object: Some("hand".into()), day: 1,
 ///     duration_s: 6.0, impact_time_s: Some(5.0), arm_motion: ArmMotion::Trajectory,
 /// };
-/// let t = TrialScores { trial, start_s: 0.0, scores: vec![0.0; 600] };
+/// let t = TrialScores { trial, start_s: 0.0, scores: vec![0.0; 600], clearance_m: None };
 /// let w = positive_window(&t, &EvalConfig::default())?;
 /// assert_eq!((w.first_window, w.n_windows), (450, 30)); // 4.5 s .. 4.8 s
 /// assert_eq!((w.start_sample, w.end_sample), (432_000, 460_800));
@@ -375,6 +398,9 @@ pub struct Datapoint {
     pub window: WindowBounds,
     /// The window's score: the mean of its `n_windows` scores.
     pub score: f64,
+    /// The least own-link clearance of its score windows, m (`None` when the trial
+    /// has none).
+    pub clearance_m: Option<f64>,
 }
 
 /// Builds every datapoint of the trials, in input order (for each trial: its positive
@@ -392,26 +418,34 @@ where
         check_trial(t)?;
         if t.trial.impact_time_s.is_some() {
             let window = positive_window_unchecked(t, config)?;
-            let s = &t.scores[window.first_window..window.first_window + window.n_windows];
+            let span = window.first_window..window.first_window + window.n_windows;
             out.push(Datapoint {
                 trial: i,
                 positive: true,
                 window,
-                score: window_mean(s),
+                score: window_mean(&t.scores[span.clone()]),
+                clearance_m: least_clearance(t, span),
             });
         } else {
             for window in negative_windows_unchecked(t, config) {
-                let s = &t.scores[window.first_window..window.first_window + window.n_windows];
+                let span = window.first_window..window.first_window + window.n_windows;
                 out.push(Datapoint {
                     trial: i,
                     positive: false,
                     window,
-                    score: window_mean(s),
+                    score: window_mean(&t.scores[span.clone()]),
+                    clearance_m: least_clearance(t, span),
                 });
             }
         }
     }
     Ok(out)
+}
+
+/// The least clearance of a trial's score windows `span`, if it has clearances.
+fn least_clearance(t: &TrialScores, span: std::ops::Range<usize>) -> Option<f64> {
+    let c = t.clearance_m.as_ref()?;
+    Some(c[span].iter().copied().fold(f64::INFINITY, f64::min))
 }
 
 /// Confusion counts with their rates.
@@ -500,7 +534,9 @@ pub struct TrialOutcome {
 pub struct EvalReport {
     /// The configuration used.
     pub config: EvalConfig,
-    /// The threshold the rates below are computed at (`config.detector.threshold`).
+    /// The threshold the rates below are computed at (`config.detector.threshold`; with
+    /// an own-link guard, datapoints whose clearance falls below the guard's are decided
+    /// at `config.detector.own_guard`'s threshold instead).
     pub threshold: f64,
     /// Rates over all datapoints.
     pub overall: Rates,
@@ -587,7 +623,14 @@ where
     let mut per_motion: BTreeMap<String, Confusion> = BTreeMap::new();
     for p in &points {
         let t = &trials[p.trial].trial;
-        let predicted = p.score >= threshold;
+        let predicted = p.score
+            >= config
+                .detector
+                .threshold_at(p.clearance_m)
+                .map_err(|e| DetectError::InTrial {
+                    trial: t.id.clone(),
+                    cause: Box::new(e),
+                })?;
         overall.add(p.positive, predicted);
         if p.positive {
             let key = t.object.clone().unwrap_or_else(|| "(none)".into());
@@ -628,7 +671,14 @@ where
     for t in &trials {
         det.reset();
         events.clear();
-        det.process(&t.scores, &mut events)?;
+        match &t.clearance_m {
+            Some(c) => det.process_with_clearance(&t.scores, c, &mut events),
+            None => det.process(&t.scores, &mut events),
+        }
+        .map_err(|e| DetectError::InTrial {
+            trial: t.trial.id.clone(),
+            cause: Box::new(e),
+        })?;
         let stops = events.iter().filter(|e| e.kind == EventKind::Stop).count() as u64;
         let first_stop = events
             .iter()

@@ -60,8 +60,8 @@ mod speed;
 mod threshold;
 
 pub use config::{
-    DetectorConfig, Rearm, MAX_DETECTOR_WINDOWS, PAPER_HOP_WINDOWS, PAPER_N_WINDOWS,
-    PAPER_RESPONSE_TIME_S, PAPER_THRESHOLD, PAPER_WINDOW_S,
+    DetectorConfig, OwnGuard, Rearm, MAX_DETECTOR_WINDOWS, MAX_GUARD_CLEARANCE_M,
+    PAPER_HOP_WINDOWS, PAPER_N_WINDOWS, PAPER_RESPONSE_TIME_S, PAPER_THRESHOLD, PAPER_WINDOW_S,
 };
 pub use cusum::{CusumDetector, CusumDetectorConfig, Directions};
 pub use detector::{
@@ -82,4 +82,4 @@ pub use speed::{
     PAPER_WORST_DETECTION_DISTANCE_M,
 };
 #[cfg(feature = "eval")]
-pub use threshold::{ThresholdChoice, ThresholdMethod};
+pub use threshold::{choose_guarded, GuardedChoice, ThresholdChoice, ThresholdMethod};

@@ -156,3 +156,187 @@ impl Roc {
         }
     }
 }
+
+/// The two thresholds of a detector with an own-link guard ([`crate::OwnGuard`]),
+/// chosen on datapoints that carry their clearance ([`choose_guarded`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GuardedChoice {
+    /// The guard's clearance, m: datapoints below it are "near".
+    pub clearance_m: f64,
+    /// The detector threshold, chosen on the far datapoints' ROC alone.
+    pub far: ThresholdChoice,
+    /// The guard's threshold: the lowest at which the near obstacle-free datapoints
+    /// reach the near TNR target, and never below `far.threshold`.
+    pub near_threshold: f64,
+    /// The near TNR target it was chosen for.
+    pub near_tnr_target: f64,
+    /// Obstacle-free near datapoints.
+    pub near_negatives: u64,
+    /// False positives among them at `near_threshold`.
+    pub near_false_positives: u64,
+    /// Near approaches.
+    pub near_positives: u64,
+    /// True positives among them at `near_threshold`.
+    pub near_true_positives: u64,
+    /// The confusion counts over all datapoints with both thresholds applied.
+    pub confusion: Confusion,
+}
+
+impl GuardedChoice {
+    /// The guard it chose.
+    pub fn guard(&self) -> crate::OwnGuard {
+        crate::OwnGuard {
+            clearance_m: self.clearance_m,
+            threshold: self.near_threshold,
+        }
+    }
+}
+
+/// Chooses a guarded detector's thresholds ([`crate::OwnGuard`]) on datapoints with
+/// their least own-link clearance ([`crate::Datapoint::clearance_m`]).
+///
+/// The datapoints whose clearance is at least `clearance_m` ("far") choose the
+/// detector threshold by `far_method` on their own ROC, as an unguarded detector's is
+/// chosen on all. The obstacle-free datapoints below it ("near") set the guard's
+/// threshold: the lowest at which their TNR is at least `near_tnr` (so with `n` of
+/// them, at most `floor(n (1 - near_tnr))` score at or above it), raised to the far
+/// threshold if it lies below. Without near obstacle-free datapoints the guard's
+/// threshold is the far one: the guard then changes nothing, which `near_negatives`
+/// (0) shows.
+///
+/// ```
+/// use lsw_core::ArmMotion;
+/// use lsw_detect::{choose_guarded, datapoints, EvalConfig, ThresholdMethod, Trial, TrialScores};
+///
+/// let trial = |id: &str, impact: Option<f64>, score: f32, clearance: f64| TrialScores {
+///     trial: Trial {
+///         id: id.into(), scenario: "s".into(), object: None, day: 1, duration_s: 3.0,
+///         impact_time_s: impact, arm_motion: ArmMotion::Random,
+///     },
+///     start_s: 0.0,
+///     scores: vec![score; 300],
+///     clearance_m: Some(vec![clearance; 300]),
+/// };
+/// let trials = [
+///     trial("approach", Some(2.5), 0.9, 0.10),
+///     trial("far, nothing near", None, 0.2, 0.10),
+///     trial("own hand near", None, 0.95, 0.02),
+/// ];
+/// let points = datapoints(&trials, &EvalConfig::default())?;
+/// let score_of = |trial: usize| points.iter().find(|p| p.trial == trial).map(|p| p.score);
+/// let g = choose_guarded(&points, 0.03, ThresholdMethod::Knee, 0.995)?;
+/// // the knee of the far datapoints: the approach's score
+/// assert_eq!(Some(g.far.threshold), score_of(0));
+/// // within 3 cm: just above the own hand's obstacle-free datapoints
+/// assert_eq!(Some(g.near_threshold), score_of(2).map(f64::next_up));
+/// assert_eq!((g.near_negatives, g.near_false_positives), (10, 0));
+/// # Ok::<(), lsw_detect::DetectError>(())
+/// ```
+///
+/// # Errors
+/// [`DetectError::MissingClearance`] for a datapoint without a clearance;
+/// [`DetectError::InvalidParameter`] for a clearance outside
+/// `(0, MAX_GUARD_CLEARANCE_M]` or a near TNR target outside `[0, 1]`;
+/// [`DetectError::MissingClass`] when the far datapoints lack a class;
+/// [`DetectError::TargetUnreachable`] when the far rule's TNR target is, or when near
+/// obstacle-free datapoints score 1 so that no threshold reaches `near_tnr`.
+pub fn choose_guarded(
+    points: &[crate::Datapoint],
+    clearance_m: f64,
+    far_method: ThresholdMethod,
+    near_tnr: f64,
+) -> Result<GuardedChoice> {
+    if !(clearance_m.is_finite()
+        && clearance_m > 0.0
+        && clearance_m <= crate::MAX_GUARD_CLEARANCE_M)
+    {
+        return Err(DetectError::invalid(
+            "clearance_m",
+            clearance_m,
+            format!(
+                "must be finite, > 0 and at most {} m",
+                crate::MAX_GUARD_CLEARANCE_M
+            ),
+        ));
+    }
+    if !(near_tnr.is_finite() && (0.0..=1.0).contains(&near_tnr)) {
+        return Err(DetectError::invalid(
+            "near_tnr",
+            near_tnr,
+            "must be in [0, 1]",
+        ));
+    }
+    let mut near = Vec::new();
+    let (mut far_scores, mut far_labels) = (Vec::new(), Vec::new());
+    for p in points {
+        let c = p.clearance_m.ok_or(DetectError::MissingClearance)?;
+        if c < clearance_m {
+            near.push(p);
+        } else {
+            far_scores.push(p.score);
+            far_labels.push(p.positive);
+        }
+    }
+    let roc = Roc::new(&far_scores, &far_labels, crate::Intermediate::Keep)?;
+    let far = match far_method {
+        ThresholdMethod::Knee => roc.knee()?,
+        ThresholdMethod::Youden => roc.youden()?,
+        ThresholdMethod::TnrTarget { target } => roc.lowest_threshold_for_tnr(target)?,
+    };
+    let mut neg: Vec<f64> = near
+        .iter()
+        .filter(|p| !p.positive)
+        .map(|p| p.score)
+        .collect();
+    neg.sort_by(|a, b| b.total_cmp(a));
+    let n = neg.len();
+    // the most false positives the target admits (with lowest_threshold_for_tnr's
+    // tolerance), and the lowest threshold that admits no more: just above the next score
+    let allowed = ((1.0 - near_tnr) * n as f64 + 1e-12 * n as f64).floor() as usize;
+    let near_budget = match neg.get(allowed) {
+        None => 0.0,
+        Some(&s) if s >= 1.0 => {
+            let fp = neg.iter().filter(|&&x| x >= 1.0).count();
+            return Err(DetectError::TargetUnreachable {
+                target: near_tnr,
+                best_tnr: (n - fp) as f64 / n as f64,
+            });
+        }
+        Some(&s) => s.next_up(),
+    };
+    let near_threshold = near_budget.max(far.threshold).min(1.0);
+    let mut confusion = Confusion::default();
+    let (mut near_fp, mut near_pos, mut near_tp) = (0, 0, 0);
+    for p in points {
+        let c = p.clearance_m.unwrap_or(f64::INFINITY);
+        let is_near = c < clearance_m;
+        let predicted = p.score
+            >= if is_near {
+                near_threshold
+            } else {
+                far.threshold
+            };
+        confusion.add(p.positive, predicted);
+        if is_near {
+            match (p.positive, predicted) {
+                (false, true) => near_fp += 1,
+                (true, hit) => {
+                    near_pos += 1;
+                    near_tp += u64::from(hit);
+                }
+                (false, false) => {}
+            }
+        }
+    }
+    Ok(GuardedChoice {
+        clearance_m,
+        far,
+        near_threshold,
+        near_tnr_target: near_tnr,
+        near_negatives: n as u64,
+        near_false_positives: near_fp,
+        near_positives: near_pos,
+        near_true_positives: near_tp,
+        confusion,
+    })
+}

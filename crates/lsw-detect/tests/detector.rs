@@ -4,7 +4,8 @@
 
 use lsw_detect::{
     run_mean_detector, window_mean, CusumDetector, CusumDetectorConfig, DetectError, Detector,
-    DetectorConfig, DetectorState, Directions, Event, EventKind, MeanDetector, Rearm,
+    DetectorConfig, DetectorState, Directions, Event, EventKind, MeanDetector, OwnGuard, Rearm,
+    MAX_GUARD_CLEARANCE_M,
 };
 use lsw_dsp::cusum::{cusum, CusumConfig};
 use proptest::prelude::*;
@@ -12,6 +13,15 @@ use proptest::prelude::*;
 /// An independent, slice-based statement of the detector's rules: recompute each
 /// decision's mean from the score slice, then apply the stop / hold / re-arm rules.
 fn naive_events(cfg: &DetectorConfig, scores: &[f32]) -> Vec<Event> {
+    naive_events_at(cfg, scores, |_| cfg.threshold)
+}
+
+/// [`naive_events`] with the decision after `k` scores taken at `threshold_at(k)`.
+fn naive_events_at(
+    cfg: &DetectorConfig,
+    scores: &[f32],
+    threshold_at: impl Fn(usize) -> f64,
+) -> Vec<Event> {
     let (n, hop) = (cfg.n_windows, cfg.hop_windows);
     let hold = cfg.hold_windows();
     let mut out = Vec::new();
@@ -21,7 +31,7 @@ fn naive_events(cfg: &DetectorConfig, scores: &[f32]) -> Vec<Event> {
     let mut k = n;
     while k <= scores.len() {
         let mean = window_mean(&scores[k - n..k]);
-        let positive = mean >= cfg.threshold;
+        let positive = mean >= threshold_at(k);
         let ev = |kind| Event {
             kind,
             index: k as u64,
@@ -520,4 +530,189 @@ fn cusum_detector_rejects_bad_input_and_config() {
             ..
         })
     ));
+}
+
+/// A guarded config: `cfg` with a guard of `clearance_m` raising its threshold by
+/// `raise` (at most to 1); a hysteresis level stays below the threshold.
+fn guarded(cfg: &DetectorConfig, clearance_m: f64, raise: f64) -> DetectorConfig {
+    DetectorConfig {
+        own_guard: Some(OwnGuard {
+            clearance_m,
+            threshold: (cfg.threshold + raise).min(1.0),
+        }),
+        ..cfg.clone()
+    }
+}
+
+/// Clearances in runs, m: 0 to 10 cm, in whole millimetres.
+fn clearances_strategy(len: usize) -> impl Strategy<Value = Vec<f64>> {
+    proptest::collection::vec((0u32..=100, 1usize..40), 1..15).prop_map(move |runs| {
+        let mut c: Vec<f64> = runs
+            .into_iter()
+            .flat_map(|(v, n)| std::iter::repeat_n(f64::from(v) / 1000.0, n))
+            .collect();
+        c.resize(len, 0.1);
+        c
+    })
+}
+
+proptest! {
+    /// The guard's rule, stated on slices: a decision is taken at the guard's threshold
+    /// exactly when one of the scores it averages came with a clearance below the
+    /// guard's; hold and re-arm stay the detector's.
+    #[test]
+    fn a_guarded_decision_is_taken_at_the_guards_threshold_within_its_clearance(
+        cfg in config_strategy(),
+        (scores, clearance) in scores_strategy()
+            .prop_flat_map(|s| { let n = s.len(); (Just(s), clearances_strategy(n)) }),
+        guard_mm in 1u32..=100,
+        raise in (0u32..=10).prop_map(|k| f64::from(k) / 10.0),
+    ) {
+        let g = guarded(&cfg, f64::from(guard_mm) / 1000.0, raise);
+        let guard = g.own_guard.unwrap();
+        let n = g.n_windows;
+        let want = naive_events_at(&g, &scores, |k| {
+            let near = clearance[k - n..k].iter().any(|&c| c < guard.clearance_m);
+            if near { guard.threshold } else { g.threshold }
+        });
+        let mut det = MeanDetector::new(&g).unwrap();
+        let mut got = Vec::new();
+        det.process_with_clearance(&scores, &clearance, &mut got).unwrap();
+        prop_assert_eq!(&got, &want);
+
+        // step by step: every decision names its threshold
+        let mut det = MeanDetector::new(&g).unwrap();
+        for (k, (&x, &c)) in scores.iter().zip(&clearance).enumerate() {
+            if let Some((d, _)) = det.step_with_clearance(x, c).unwrap() {
+                let near = clearance[k + 1 - n..=k].iter().any(|&c| c < guard.clearance_m);
+                prop_assert_eq!(d.threshold, if near { guard.threshold } else { g.threshold });
+                prop_assert_eq!(d.positive, d.mean >= d.threshold);
+                prop_assert_eq!(d.mean, window_mean(&scores[k + 1 - n..=k]));
+            }
+        }
+
+        // an own link always beyond the guard: the unguarded detector; always within
+        // it: the unguarded detector at the guard's threshold
+        let mut far = Vec::new();
+        MeanDetector::new(&g)
+            .unwrap()
+            .process_with_clearance(&scores, &vec![f64::INFINITY; scores.len()], &mut far)
+            .unwrap();
+        prop_assert_eq!(&far, &naive_events(&cfg, &scores));
+        let mut near = Vec::new();
+        MeanDetector::new(&g)
+            .unwrap()
+            .process_with_clearance(&scores, &vec![0.0; scores.len()], &mut near)
+            .unwrap();
+        let at_guard = DetectorConfig { threshold: guard.threshold, own_guard: None, ..g.clone() };
+        prop_assert_eq!(&near, &naive_events(&at_guard, &scores));
+    }
+}
+
+#[test]
+fn a_guarded_detector_needs_the_clearance_and_checks_it() {
+    let g = guarded(&DetectorConfig::default(), 0.03, 0.2);
+    let mut det = MeanDetector::new(&g).unwrap();
+    assert_eq!(det.step(0.5).unwrap_err(), DetectError::MissingClearance);
+    assert_eq!(det.push(0.5).unwrap_err(), DetectError::MissingClearance);
+    let mut events = Vec::new();
+    assert_eq!(
+        det.process(&[0.5; 40], &mut events).unwrap_err(),
+        DetectError::MissingClearance
+    );
+    assert_eq!(
+        det.check_block(&[0.5]).unwrap_err(),
+        DetectError::MissingClearance
+    );
+    for bad in [-0.01, f64::NAN, f64::NEG_INFINITY] {
+        assert!(matches!(
+            det.step_with_clearance(0.5, bad),
+            Err(DetectError::InvalidParameter {
+                name: "clearance_m",
+                ..
+            })
+        ));
+    }
+    assert!(matches!(
+        det.process_with_clearance(&[0.5; 3], &[0.1; 2], &mut events),
+        Err(DetectError::LengthMismatch {
+            name: "clearance_m",
+            expected: 3,
+            got: 2
+        })
+    ));
+    // a bad clearance anywhere rejects the block whole
+    assert!(det
+        .process_with_clearance(&[0.5; 3], &[0.1, -1.0, 0.1], &mut events)
+        .is_err());
+    assert_eq!(det.consumed(), 0);
+    // an unguarded detector takes the clearance and ignores it
+    let mut plain = MeanDetector::new(&DetectorConfig::default()).unwrap();
+    plain
+        .process_with_clearance(&[0.9; 30], &[0.0; 30], &mut events)
+        .unwrap();
+    assert_eq!(events.len(), 1);
+    assert_eq!(plain.last_decision().unwrap().threshold, 0.717);
+}
+
+#[test]
+fn a_guard_is_validated() {
+    let base = DetectorConfig {
+        threshold: 0.4,
+        ..DetectorConfig::default()
+    };
+    let with = |clearance_m: f64, threshold: f64| DetectorConfig {
+        own_guard: Some(OwnGuard {
+            clearance_m,
+            threshold,
+        }),
+        ..base.clone()
+    };
+    assert!(with(0.03, 0.4).validate().is_ok());
+    assert!(with(MAX_GUARD_CLEARANCE_M, 1.0).validate().is_ok());
+    for c in [
+        0.0,
+        -0.01,
+        f64::NAN,
+        f64::INFINITY,
+        MAX_GUARD_CLEARANCE_M + 0.01,
+    ] {
+        assert!(
+            matches!(
+                with(c, 0.9).validate(),
+                Err(DetectError::InvalidParameter {
+                    name: "own_guard.clearance_m",
+                    ..
+                })
+            ),
+            "clearance {c}"
+        );
+    }
+    // a guard raises the threshold; it never lowers it
+    assert!(matches!(
+        with(0.03, 0.39).validate(),
+        Err(DetectError::InvalidParameter {
+            name: "own_guard.threshold",
+            ..
+        })
+    ));
+    assert!(matches!(
+        with(0.03, 1.1).validate(),
+        Err(DetectError::ThresholdOutOfRange { .. })
+    ));
+    assert!(MeanDetector::new(&with(0.0, 0.9)).is_err());
+    // detector.json without a guard reads as before, and a guard survives the round trip
+    let old: DetectorConfig = serde_json::from_str(r#"{"threshold": 0.4}"#).unwrap();
+    assert_eq!(old, base);
+    assert!(!serde_json::to_string(&base).unwrap().contains("own_guard"));
+    let g = with(0.03, 0.9);
+    let back: DetectorConfig = serde_json::from_str(&serde_json::to_string(&g).unwrap()).unwrap();
+    assert_eq!(back, g);
+    assert_eq!(g.threshold_at(Some(0.02)).unwrap(), 0.9);
+    assert_eq!(g.threshold_at(Some(0.03)).unwrap(), 0.4);
+    assert_eq!(
+        g.threshold_at(None).unwrap_err(),
+        DetectError::MissingClearance
+    );
+    assert_eq!(base.threshold_at(None).unwrap(), 0.4);
 }

@@ -32,6 +32,7 @@ fn trial(
         },
         start_s: 0.0,
         scores,
+        clearance_m: None,
     }
 }
 

@@ -196,6 +196,10 @@ pub struct WindowScore {
     pub end: StreamTime,
     /// p(obstacle) in `[0, 1]`.
     pub score: f32,
+    /// The arm's own-link clearance during the window (m, its least value over the
+    /// window's samples), when the pipeline has that input ([`crate::Pipeline::with_own`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance_m: Option<f64>,
 }
 
 /// One 0.1 s decision of the detector over the last 0.3 s of window scores.
@@ -211,6 +215,9 @@ pub struct DecisionInfo {
     pub end: StreamTime,
     /// The mean score of the averaged windows.
     pub mean: f64,
+    /// The threshold it was taken at: the detector's, or its own-link guard's while
+    /// the guard applied ([`lsw_detect::OwnGuard`]).
+    pub threshold: f64,
     /// Whether `mean >= threshold`.
     pub positive: bool,
 }

@@ -379,14 +379,31 @@ impl Model {
         Ok(Int8Calibration::from_windows(&engine, &windows, n)?)
     }
 
-    /// The same model with another detector threshold.
+    /// The same model with another detector threshold, and no own-link guard (a guard
+    /// belongs to the threshold it was chosen with: see [`Model::with_own_guard`]).
     ///
     /// # Errors
     /// A threshold outside `[0, 1]`.
     pub fn with_threshold(mut self, threshold: f64, source: ThresholdSource) -> Result<Self> {
         self.detector.detector.threshold = threshold;
+        self.detector.detector.own_guard = None;
         self.detector.detector.validate()?;
         self.detector.threshold_source = source;
+        Ok(self)
+    }
+
+    /// The model with an own-link guard on its detector ([`lsw_detect::OwnGuard`]:
+    /// a higher threshold while the arm's own links are near; `None` removes it).
+    /// Set it after [`Model::with_threshold`], which removes it.
+    ///
+    /// # Errors
+    /// [`RuntimeError::Detect`] for an invalid guard (a clearance outside
+    /// `(0, MAX_GUARD_CLEARANCE_M]`, a threshold outside `[threshold, 1]`).
+    pub fn with_own_guard(mut self, guard: Option<lsw_detect::OwnGuard>) -> Result<Self> {
+        let mut det = self.detector.detector.clone();
+        det.own_guard = guard;
+        det.validate()?;
+        self.detector.detector = det;
         Ok(self)
     }
 

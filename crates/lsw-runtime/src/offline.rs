@@ -45,6 +45,12 @@ impl RecordingRun {
     pub fn scores(&self) -> Vec<f32> {
         self.windows.iter().map(|w| w.score).collect()
     }
+
+    /// Every window's own-link clearance, m, when the run had that input
+    /// ([`run_samples_with_own`]); `None` otherwise.
+    pub fn clearances(&self) -> Option<Vec<f64>> {
+        self.windows.iter().map(|w| w.clearance_m).collect()
+    }
 }
 
 /// Runs a recorder to its end through a fresh pipeline and collects its outputs.
@@ -74,7 +80,8 @@ pub fn run_recorder_with_progress<R: Recorder>(
 }
 
 /// As [`run_recorder`], with the arm's own-link clearance as the pipeline's second
-/// input ([`Pipeline::with_own`]), for a model with own-link channels.
+/// input ([`Pipeline::with_own`]), for a model with own-link channels or a detector
+/// with an own-link guard.
 ///
 /// # Errors
 /// As [`run_recorder`].

@@ -209,10 +209,11 @@ pub struct Pipeline<R, S> {
     sink: S,
     front: FrontEnd,
     scorer: StreamScorer,
-    /// The own-link clearance, for a model with own-link channels, and its block
-    /// buffer.
+    /// The own-link clearance, for a model with own-link channels or a detector with
+    /// an own-link guard, its block buffer and its window buffer.
     own: Option<Box<dyn OwnClearance>>,
     own_buf: Vec<f64>,
+    own_window: Vec<f64>,
     detector: MeanDetector,
     watchdog: Watchdog,
     clock: Box<dyn Clock>,
@@ -265,13 +266,25 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                  clearance beside the sound (Pipeline::with_own)",
             ));
         }
+        let guarded = config
+            .detector
+            .as_ref()
+            .unwrap_or(&model.detector().detector);
+        if guarded.own_guard.is_some() {
+            return Err(RuntimeError::model(
+                "",
+                "the detector has an own-link guard: it needs the arm's own-link clearance \
+                 beside the sound (Pipeline::with_own)",
+            ));
+        }
         Self::build(recorder, model, config, sink, None)
     }
 
     /// As [`Pipeline::new`], with the arm's own-link clearance as a second input (see
-    /// [`crate::own`]): for a model whose inputs include own-link channels; a model
-    /// without them ignores it. A failing `own` stops the robot with a processing
-    /// fault, as a failing front end does.
+    /// [`crate::own`]): for a model whose inputs include own-link channels, or a
+    /// detector with an own-link guard ([`lsw_detect::OwnGuard`]); every window's
+    /// least clearance is reported ([`WindowScore::clearance_m`]). A failing `own`
+    /// stops the robot with a processing fault, as a failing front end does.
     ///
     /// # Errors
     /// As [`Pipeline::new`].
@@ -333,6 +346,11 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
             scorer,
             own_buf: if own.is_some() {
                 vec![0.0; config.block_len]
+            } else {
+                Vec::new()
+            },
+            own_window: if own.is_some() {
+                vec![0.0; cnn.window]
             } else {
                 Vec::new()
             },
@@ -690,15 +708,35 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     fn window_scored(&mut self, score: f32, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
         let j = self.stats.windows;
         let end = self.origin + (self.context + j * self.window) as i64;
+        let start = end - self.window as i64;
+        let clearance_m = match &mut self.own {
+            Some(own) => {
+                let buf = &mut self.own_window;
+                own.fill(start, self.sample_rate, buf).map_err(|reason| {
+                    RuntimeError::invalid(
+                        "own",
+                        start as f64,
+                        format!("own-link clearance: {reason}"),
+                    )
+                })?;
+                Some(buf.iter().copied().fold(f64::INFINITY, f64::min))
+            }
+            None => None,
+        };
         let w = WindowScore {
             index: j,
-            start_sample: u64::try_from(end - self.window as i64).unwrap_or(0),
+            start_sample: u64::try_from(start).unwrap_or(0),
             end: clock(end, self.sample_rate),
             score,
+            clearance_m,
         };
         self.stats.windows += 1;
         out(Output::Window(&w));
-        let Some((d, ev)) = self.detector.step(score)? else {
+        let stepped = match clearance_m {
+            Some(c) => self.detector.step_with_clearance(score, c)?,
+            None => self.detector.step(score)?,
+        };
+        let Some((d, ev)) = stepped else {
             return Ok(());
         };
         let start = end - (self.span_windows * self.window) as i64;
@@ -708,6 +746,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
             start_sample: u64::try_from(start).unwrap_or(0),
             end: w.end,
             mean: d.mean,
+            threshold: d.threshold,
             positive: d.positive,
         };
         self.stats.decisions += 1;

@@ -238,3 +238,70 @@ fn a_live_joint_source_is_held_per_block_and_its_loss_stops_the_robot() {
         stops.borrow()
     );
 }
+
+#[test]
+fn a_guarded_detector_decides_by_each_windows_own_link_clearance() {
+    let model = common::tiny_model(0.5, 3);
+    let x = common::signal::wobbling_carrier(FS as usize * 2, 5, FS, CARRIER);
+    let tr = swing(2.0); // the own link between 2 and 7 cm
+    let guard = lsw_detect::OwnGuard {
+        clearance_m: 0.04,
+        threshold: 0.9,
+    };
+    let cfg = PipelineConfig {
+        block_len: 500,
+        detector: Some(lsw_detect::DetectorConfig {
+            threshold: 0.3,
+            own_guard: Some(guard),
+            ..model.detector().detector.clone()
+        }),
+        ..PipelineConfig::default()
+    };
+    // without the clearance the pipeline refuses a guarded detector
+    let rec = MemoryRecorder::new(x.clone(), FS, 500).unwrap();
+    let refused = Pipeline::new(rec, &model, &cfg, lsw_runtime::NullSink).unwrap_err();
+    assert!(refused.to_string().contains("own-link guard"), "{refused}");
+
+    let mut own = OwnTrack::new(&tr, &Linear).unwrap();
+    let run = offline::run_samples_with_own(x, FS, &model, &cfg, Box::new(own.clone())).unwrap();
+    assert!(run.windows.len() > 100);
+    // every window's clearance: the least of the track over the window's samples
+    for w in &run.windows {
+        let least = (w.start_sample..w.end.sample)
+            .map(|s| own.at(s as f64 / f64::from(FS)))
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(w.clearance_m, Some(least), "window {}", w.index);
+    }
+    assert_eq!(run.clearances().unwrap().len(), run.windows.len());
+    // every decision at the guard's threshold exactly when one of its 30 windows saw
+    // the own link within 4 cm
+    let (mut near, mut far) = (0, 0);
+    for d in &run.decisions {
+        let j = usize::try_from(d.window).unwrap();
+        let within = run.windows[j + 1 - 30..=j]
+            .iter()
+            .any(|w| w.clearance_m.unwrap() < guard.clearance_m);
+        let want = if within { guard.threshold } else { 0.3 };
+        assert_eq!(d.threshold, want, "decision {}", d.index);
+        assert_eq!(d.positive, d.mean >= d.threshold);
+        if within {
+            near += 1;
+        } else {
+            far += 1;
+        }
+    }
+    assert!(near > 0 && far > 0, "near {near}, far {far}");
+    // without the own-link input a run reports no clearance
+    let plain = offline::run_samples(
+        common::signal::wobbling_carrier(FS as usize, 5, FS, CARRIER),
+        FS,
+        &model,
+        &PipelineConfig {
+            block_len: 500,
+            ..PipelineConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(plain.clearances().is_none());
+    assert!(plain.windows.iter().all(|w| w.clearance_m.is_none()));
+}

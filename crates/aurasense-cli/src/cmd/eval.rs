@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use lsw_detect::{Datapoint, EvalConfig, Intermediate, Roc, TrialScores};
+use lsw_detect::{Datapoint, EvalConfig, Intermediate, OwnGuard, Roc, TrialScores};
 use lsw_runtime::{Model, PipelineConfig, Precision};
 use serde_json::json;
 
@@ -72,7 +72,9 @@ pub struct Args {
     #[arg(long, value_name = "W.csv")]
     pub windows_out: Option<PathBuf>,
     /// Write one row per datapoint:
-    /// recording,object,motion,label,start_s,end_s,mean_score,decision.
+    /// recording,object,motion,label,start_s,end_s,mean_score,decision,clearance_m
+    /// (the least own-link clearance of the datapoint's windows, m, where the model or
+    /// its detector's own-link guard takes it; empty otherwise).
     #[arg(long, value_name = "D.csv")]
     pub decisions_out: Option<PathBuf>,
     /// Write ROC plots (roc.png: datapoints, window_roc.png: windows, not for an SVM)
@@ -85,6 +87,48 @@ pub struct Args {
     /// Hide the progress bar.
     #[arg(long)]
     pub no_progress: bool,
+}
+
+/// A decision rule on the datapoints: a threshold on the mean score, with an own-link
+/// guard (a higher threshold for datapoints whose least own-link clearance is below the
+/// guard's, [`OwnGuard`]) when the model's detector has one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cut {
+    /// The threshold, in `[0, 1]`.
+    pub threshold: f64,
+    /// The guard, if any.
+    pub guard: Option<OwnGuard>,
+}
+
+impl Cut {
+    /// A plain threshold, no guard.
+    pub fn at(threshold: f64) -> Self {
+        Self {
+            threshold,
+            guard: None,
+        }
+    }
+
+    /// Whether the guard applies to `p` (its least clearance is below the guard's).
+    pub fn is_near(&self, p: &Datapoint) -> bool {
+        match (self.guard, p.clearance_m) {
+            (Some(g), Some(c)) => c < g.clearance_m,
+            _ => false,
+        }
+    }
+
+    /// The threshold `p` is decided at.
+    pub fn threshold_of(&self, p: &Datapoint) -> f64 {
+        match self.guard {
+            Some(g) if self.is_near(p) => g.threshold,
+            _ => self.threshold,
+        }
+    }
+
+    /// Whether `p` is a positive decision.
+    pub fn hit(&self, p: &Datapoint) -> bool {
+        p.score >= self.threshold_of(p)
+    }
 }
 
 /// A recording's scores with its metadata.
@@ -139,13 +183,14 @@ fn score_all(
                 .with_context(|| format!("recording {}", r.meta.id))?;
             let x = data::load_nonempty(r, "nothing was processed")?;
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
-            let run = data::run_recording(r, x, model, &cfg)?;
+            let run = data::run_recording(r, x, model, &cfg, false)?;
             Ok(Scored {
                 rec: r.clone(),
                 trial: TrialScores {
                     trial: r.trial(several, dur),
                     start_s: run.start_s(),
                     scores: run.scores(),
+                    clearance_m: run.clearances(),
                 },
             })
         },
@@ -244,6 +289,8 @@ pub struct Evaluation {
     pub roc: Roc,
     /// The model's own threshold (chosen at training).
     pub model_threshold: f64,
+    /// The model's own-link guard, if its detector has one.
+    pub model_guard: Option<OwnGuard>,
     /// The evaluation windows (see the module docs), computed once (none for an SVM).
     rows: Vec<WindowRow>,
     /// ROC of their scores (`None` for an SVM: it has no window scores).
@@ -279,6 +326,10 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
         ..EvalConfig::default()
     };
     let points = lsw_detect::datapoints(scored.iter().map(|s| &s.trial), &ecfg)?;
+    let model_guard = ecfg.detector.own_guard;
+    if model_guard.is_some() && points.iter().any(|p| p.clearance_m.is_none()) {
+        bail!("the model's detector has an own-link guard, but a recording was scored without its own-link clearance");
+    }
     let roc = datapoint_roc(&points)?;
     let rows = window_rows(&scored, &points, ecfg.detector.window_s);
     let w_scores: Vec<f64> = rows.iter().map(|r| f64::from(r.score)).collect();
@@ -291,6 +342,7 @@ pub fn evaluate(a: &Args) -> Result<Evaluation> {
         rows,
         window_roc: Some(window_roc),
         model_threshold: ecfg.detector.threshold,
+        model_guard,
         sample_rate: fs,
         several: a.data.len() > 1,
     })
@@ -332,11 +384,20 @@ impl Evaluation {
             points,
             roc,
             model_threshold,
+            model_guard: None,
             rows: Vec::new(),
             window_roc: None,
             sample_rate,
             several,
         })
+    }
+
+    /// The model's own decision rule: its threshold, with its own-link guard if any.
+    pub fn model_cut(&self) -> Cut {
+        Cut {
+            threshold: self.model_threshold,
+            guard: self.model_guard,
+        }
     }
 
     /// Whether the model scored 0.01 s windows (a CNN; an SVM scores datapoints only).
@@ -352,18 +413,29 @@ impl Evaluation {
         Ok(self.roc.knee()?.threshold.clamp(0.0, 1.0))
     }
 
-    /// The JSON report at `threshold` (see the module docs), `source` naming where the
+    /// The JSON report at `cut` (see the module docs), `source` naming where the
     /// threshold came from.
     ///
     /// # Errors
     /// None today; kept fallible for reports that need more computation.
-    pub fn report(&self, threshold: f64, source: &str) -> Result<serde_json::Value> {
+    pub fn report(&self, cut: Cut, source: &str) -> Result<serde_json::Value> {
         let rows = &self.rows;
         let (mut tp, mut fn_, mut tn, mut fp) = (0u64, 0u64, 0u64, 0u64);
         let (mut sp, mut sn, mut mp, mut mn) = (0u64, 0u64, 0u64, 0u64);
         let mut per_object: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+        let (mut guarded, mut guarded_fp, mut guarded_pos, mut guarded_tp) =
+            (0u64, 0u64, 0u64, 0u64);
         for p in &self.points {
-            let hit = p.score >= threshold;
+            let hit = cut.hit(p);
+            if cut.is_near(p) {
+                if p.positive {
+                    guarded_pos += 1;
+                    guarded_tp += u64::from(hit);
+                } else {
+                    guarded += 1;
+                    guarded_fp += u64::from(hit);
+                }
+            }
             let rec = &self.scored[p.trial].rec;
             if p.positive {
                 if hit {
@@ -398,7 +470,19 @@ impl Evaluation {
             .iter()
             .map(|(k, (h, n))| (k.clone(), json!({"tpr": rate(*h, *n), "n": n})))
             .collect();
+        let guard = match cut.guard {
+            Some(g) => json!({
+                "clearance_m": g.clearance_m,
+                "threshold": g.threshold,
+                "near_negatives": guarded,
+                "near_false_positives": guarded_fp,
+                "near_positives": guarded_pos,
+                "near_true_positives": guarded_tp,
+            }),
+            None => serde_json::Value::Null,
+        };
         Ok(json!({
+            "own_guard": guard,
             "tpr_static": rate(sp, sn),
             "tpr_moving": rate(mp, mn),
             "tnr": rate(tn, tn + fp),
@@ -406,7 +490,7 @@ impl Evaluation {
             "window_accuracy": window_accuracy,
             "auc": self.roc.auc(),
             "window_auc": window_auc,
-            "threshold": threshold,
+            "threshold": cut.threshold,
             "threshold_source": source,
             "per_object": objects,
             "confusion": {"tp": tp, "fn": fn_, "tn": tn, "fp": fp},
@@ -446,23 +530,24 @@ impl Evaluation {
         })
     }
 
-    /// Writes the datapoint CSV at `threshold` (see [`Args::decisions_out`]).
+    /// Writes the datapoint CSV at `cut` (see [`Args::decisions_out`]).
     ///
     /// # Errors
     /// I/O errors (nothing is left at `path` then).
-    pub fn write_decisions(&self, path: &Path, threshold: f64) -> Result<()> {
+    pub fn write_decisions(&self, path: &Path, cut: Cut) -> Result<()> {
         let fs = self.sample_rate;
         util::ensure_parent(path)?;
         util::write_atomic(path, |w| {
             writeln!(
                 w,
-                "recording,object,motion,label,start_s,end_s,mean_score,decision"
+                "recording,object,motion,label,start_s,end_s,mean_score,decision,clearance_m"
             )?;
             for d in &self.points {
                 let rec = &self.scored[d.trial].rec;
+                let clearance = d.clearance_m.map_or(String::new(), |c| c.to_string());
                 writeln!(
                     w,
-                    "{},{},{},{},{:.6},{:.6},{},{}",
+                    "{},{},{},{},{:.6},{:.6},{},{},{clearance}",
                     rec.name(self.several),
                     rec.meta.object.as_deref().unwrap_or(""),
                     rec.motion(),
@@ -470,7 +555,7 @@ impl Evaluation {
                     d.window.start_s(fs),
                     d.window.end_s(fs),
                     d.score,
-                    u8::from(d.score >= threshold)
+                    u8::from(cut.hit(d))
                 )?;
             }
             Ok(())
@@ -546,17 +631,17 @@ pub fn run(a: Args) -> Result<()> {
     }
     check_outputs(&a)?;
     let ev = evaluate(&a)?;
-    let (threshold, source) = match (a.threshold, a.knee) {
-        (Some(t), _) => (t, "given"),
-        (None, true) => (ev.knee()?, "knee"),
-        (None, false) => (ev.model_threshold, "model"),
+    let (cut, source) = match (a.threshold, a.knee) {
+        (Some(t), _) => (Cut::at(t), "given"),
+        (None, true) => (Cut::at(ev.knee()?), "knee"),
+        (None, false) => (ev.model_cut(), "model"),
     };
-    let report = ev.report(threshold, source)?;
+    let report = ev.report(cut, source)?;
     if let Some(p) = &a.windows_out {
         ev.write_windows(p)?;
     }
     if let Some(p) = &a.decisions_out {
-        ev.write_decisions(p, threshold)?;
+        ev.write_decisions(p, cut)?;
     }
     if let Some(dir) = &a.plots {
         ev.write_plots(dir)?;

@@ -36,7 +36,9 @@ pub fn run(a: Args) -> Result<()> {
     util::check_not_input("--out", &a.out, &inputs)?;
     util::check_out_parent("--out", &a.out)?;
     lsw_nn::set_cpu_threads(threads);
-    let model = Model::load(&a.input.model)?;
+    // window scores do not depend on the detector: an own-link guard, which would
+    // need the arm's joint states, is left out
+    let model = Model::load(&a.input.model)?.with_own_guard(None)?;
     let cfg = a.input.pipeline_config(&model);
     let bar = util::progress(0, "scoring", a.running.no_progress);
     let run = offline::run_wav_with_progress(recording, &model, &cfg, &mut |done, total| {

@@ -257,6 +257,7 @@ fn cnn_only_flags(a: &train::Args) -> Result<Vec<&'static str>> {
     flag(a.layers.is_some(), "--layers");
     flag(a.val_fraction != d.val_fraction, "--val-fraction");
     flag(a.threshold_tnr.is_some(), "--threshold-tnr");
+    flag(a.guard.own_guard.is_some(), "--own-guard");
     Ok(given)
 }
 
@@ -530,6 +531,7 @@ fn score_recording(
         trial: r.trial(several, dur),
         start_s,
         scores: vec![0.0; n_windows],
+        clearance_m: None,
     };
     let mut points = lsw_detect::datapoints(std::iter::once(&geometry), ecfg)
         .with_context(|| format!("recording {}", r.meta.id))?;

@@ -2,8 +2,8 @@
 //! same validation recordings `train` held out, without training.
 //!
 //! ```text
-//! aurasense threshold --model MODEL_DIR --data DIR [--data DIR ...] [--tnr T] [--json]
-//!     [--threads N] [--no-progress]
+//! aurasense threshold --model MODEL_DIR --data DIR [--data DIR ...] [--tnr T]
+//!     [--own-guard CLEARANCE_M [--guard-tnr T]] [--json] [--threads N] [--no-progress]
 //! ```
 //!
 //! `train` holds out whole recordings of the training day for validation and lists
@@ -16,6 +16,14 @@
 //! budget; `train --threshold-tnr T` makes the same choice). Nothing of a test day is
 //! read. It rewrites `detector.json` (threshold and origin) and the `threshold` entry
 //! of `report.json`, each atomically; the weights are untouched.
+//!
+//! With `--own-guard CLEARANCE_M` it also chooses an own-link guard against
+//! self-detection (`lsw_detect::OwnGuard`): the validation datapoints whose least
+//! own-link clearance (from each recording's joint-state track through its dataset's
+//! self model) is at least `CLEARANCE_M` choose the threshold as above; the
+//! obstacle-free ones within it choose the guard's threshold, the lowest at which their
+//! TNR is at least `--guard-tnr` (default 0.995). Without the flag any guard is
+//! removed.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -23,7 +31,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use lsw_runtime::{Model, DETECTOR_FILE, REPORT_FILE};
 
-use super::train::{validation_threshold, ThresholdRule};
+use super::train::{validation_threshold, GuardArgs, ThresholdRule};
 use crate::data::{self, Rec};
 use crate::util;
 
@@ -41,6 +49,9 @@ pub struct Args {
     /// (default: the knee of the validation ROC).
     #[arg(long, value_name = "TNR")]
     pub tnr: Option<f64>,
+    /// An own-link guard to choose beside the threshold.
+    #[command(flatten)]
+    pub guard: GuardArgs,
     /// Print the choice as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -148,6 +159,7 @@ pub fn validation_recordings(data: &[PathBuf], report: &serde_json::Value) -> Re
 pub fn run(a: Args) -> Result<()> {
     super::svm::refuse(&a.model, "threshold")?;
     let rule = ThresholdRule::from_flag("--tnr", a.tnr)?;
+    let guard = a.guard.rule()?;
     let threads = util::threads(a.threads)?;
     let model = Model::load(&a.model)?;
     let report_path = a.model.join(REPORT_FILE);
@@ -156,10 +168,12 @@ pub fn run(a: Args) -> Result<()> {
     if !a.no_progress {
         eprintln!("threshold: scoring {} validation recordings", val.len());
     }
-    let chosen = validation_threshold(&model, &val, threads, rule)?
+    let chosen = validation_threshold(&model, &val, threads, rule, guard)?
         .context("the validation recordings lack a class: no ROC to choose on")?;
     let old = model.detector().detector.threshold;
-    let model = model.with_threshold(chosen.threshold, chosen.source)?;
+    let model = model
+        .with_threshold(chosen.threshold, chosen.source)?
+        .with_own_guard(chosen.guard)?;
     report["threshold"] = chosen.info.clone();
     let report_text = serde_json::to_string_pretty(&report)?;
     let detector_text = serde_json::to_string_pretty(model.detector())?;
@@ -181,6 +195,18 @@ pub fn run(a: Args) -> Result<()> {
             val.len(),
             det_path.display()
         );
+        if let Some(g) = chosen.guard {
+            let info = &chosen.info["own_guard"];
+            eprintln!(
+                "own-link guard: {:.4} within {} m ({} obstacle-free datapoints there, {} false positives; {} of {} approaches there detected)",
+                g.threshold,
+                g.clearance_m,
+                info["near_negatives"],
+                info["near_false_positives"],
+                info["near_true_positives"],
+                info["near_positives"]
+            );
+        }
     }
     Ok(())
 }

@@ -150,6 +150,10 @@ pub struct Args {
     /// knee of their ROC.
     #[arg(long, value_name = "TNR")]
     pub threshold_tnr: Option<f64>,
+    /// An own-link guard against self-detection, chosen beside the threshold on the same
+    /// validation recordings (see `aurasense threshold --own-guard`).
+    #[command(flatten)]
+    pub guard: GuardArgs,
     /// Share of each class's training-day recordings held out for validation and the
     /// threshold, [0, 1).
     #[arg(long, default_value_t = 0.2)]
@@ -537,12 +541,79 @@ impl ThresholdRule {
     }
 }
 
+/// An own-link guard to choose beside the threshold ([`lsw_detect::choose_guarded`]):
+/// its clearance, and the TNR its threshold must give the obstacle-free validation
+/// datapoints within it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardRule {
+    /// The guard's clearance, m.
+    pub clearance_m: f64,
+    /// The near TNR target, (0, 1].
+    pub near_tnr: f64,
+}
+
+/// `--own-guard M [--guard-tnr T]` of `train` and `threshold`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GuardArgs {
+    /// Also choose an own-link guard with this clearance, m (0, 1]: a higher threshold
+    /// while the arm's own links are nearer than this, set by the validation
+    /// datapoints within it (needs recordings with joint-state tracks and a self
+    /// model).
+    #[arg(long, value_name = "CLEARANCE_M")]
+    pub own_guard: Option<f64>,
+    /// The TNR the guard's threshold must give the obstacle-free validation datapoints
+    /// within the guard's clearance, (0, 1].
+    #[arg(
+        long,
+        value_name = "TNR",
+        default_value_t = 0.995,
+        requires = "own_guard"
+    )]
+    pub guard_tnr: f64,
+}
+
+impl GuardArgs {
+    /// The guard the flags ask for, checked ([`GuardRule::from_flags`]).
+    ///
+    /// # Errors
+    /// A value outside its range.
+    pub fn rule(&self) -> Result<Option<GuardRule>> {
+        GuardRule::from_flags(self.own_guard, self.guard_tnr)
+    }
+}
+
+impl GuardRule {
+    /// The rule of `--own-guard` and `--guard-tnr` (`None` without `--own-guard`),
+    /// checked: a clearance in (0, `MAX_GUARD_CLEARANCE_M`] m, a TNR in (0, 1].
+    ///
+    /// # Errors
+    /// A value outside its range.
+    pub fn from_flags(own_guard: Option<f64>, guard_tnr: f64) -> Result<Option<Self>> {
+        let Some(c) = own_guard else {
+            return Ok(None);
+        };
+        let max = lsw_detect::MAX_GUARD_CLEARANCE_M;
+        if !(c.is_finite() && c > 0.0 && c <= max) {
+            bail!("--own-guard {c}: must be above 0 and at most {max} m");
+        }
+        if !(guard_tnr.is_finite() && guard_tnr > 0.0 && guard_tnr <= 1.0) {
+            bail!("--guard-tnr {guard_tnr}: must be above 0 and at most 1");
+        }
+        Ok(Some(Self {
+            clearance_m: c,
+            near_tnr: guard_tnr,
+        }))
+    }
+}
+
 /// A threshold chosen on validation recordings: the value, its origin for
 /// `detector.json`, and the summary for `report.json`.
 #[derive(Debug, Clone)]
 pub struct ChosenThreshold {
     /// The threshold, in [0, 1].
     pub threshold: f64,
+    /// The own-link guard chosen with it, if one was asked for.
+    pub guard: Option<lsw_detect::OwnGuard>,
     /// Where it came from.
     pub source: ThresholdSource,
     /// The choice and the validation ROC's figures at it (`report.json`'s `threshold`).
@@ -551,15 +622,20 @@ pub struct ChosenThreshold {
 
 /// The threshold `rule` chooses on the ROC of the validation recordings' 0.3 s
 /// datapoints, scored through the streaming pipeline; `None` when a class is missing.
+/// With `guard`, the threshold is chosen on the datapoints at or beyond the guard's
+/// clearance, and the guard's threshold on the obstacle-free ones within it
+/// ([`lsw_detect::choose_guarded`]).
 ///
 /// # Errors
 /// Unreadable recordings, a pipeline error, and for [`ThresholdRule::Tnr`] a TNR that
-/// no threshold reaches (the highest-scoring datapoints are obstacle-free).
+/// no threshold reaches (the highest-scoring datapoints are obstacle-free); with
+/// `guard`, recordings without a joint-state track or a self model.
 pub fn validation_threshold(
     model: &Model,
     val: &[Rec],
     threads: usize,
     rule: ThresholdRule,
+    guard: Option<GuardRule>,
 ) -> Result<Option<ChosenThreshold>> {
     if !(val.iter().any(|r| r.meta.is_positive()) && val.iter().any(|r| !r.meta.is_positive())) {
         return Ok(None);
@@ -574,11 +650,12 @@ pub fn validation_threshold(
         |r| {
             let x = data::load(r)?;
             let dur = x.len() as f64 / f64::from(r.meta.sample_rate);
-            let run = data::run_recording(r, x, model, &cfg)?;
+            let run = data::run_recording(r, x, model, &cfg, guard.is_some())?;
             Ok(TrialScores {
                 trial: r.trial(true, dur),
                 start_s: run.start_s(),
                 scores: run.scores(),
+                clearance_m: run.clearances(),
             })
         },
         || {},
@@ -589,6 +666,9 @@ pub fn validation_threshold(
         ..EvalConfig::default()
     };
     let points = lsw_detect::datapoints(&trials, &ecfg)?;
+    if let Some(g) = guard {
+        return guarded_threshold(&points, rule, g).map(Some);
+    }
     let scores: Vec<f64> = points.iter().map(|p| p.score).collect();
     let labels: Vec<bool> = points.iter().map(|p| p.positive).collect();
     let roc = Roc::new(&scores, &labels, Intermediate::Keep)?;
@@ -623,9 +703,69 @@ pub fn validation_threshold(
     // A threshold at +inf (nothing positive) would never stop: keep it in [0, 1].
     Ok(Some(ChosenThreshold {
         threshold: choice.threshold.clamp(0.0, 1.0),
+        guard: None,
         source,
         info,
     }))
+}
+
+/// [`validation_threshold`] with an own-link guard, on the validation datapoints.
+fn guarded_threshold(
+    points: &[lsw_detect::Datapoint],
+    rule: ThresholdRule,
+    g: GuardRule,
+) -> Result<ChosenThreshold> {
+    let (far_method, method, source) = match rule {
+        ThresholdRule::Knee => (
+            lsw_detect::ThresholdMethod::Knee,
+            "knee",
+            ThresholdSource::ValidationKnee,
+        ),
+        ThresholdRule::Tnr(t) => (
+            lsw_detect::ThresholdMethod::TnrTarget { target: t },
+            "lowest threshold with the TNR target",
+            ThresholdSource::ValidationTnr,
+        ),
+    };
+    let c = lsw_detect::choose_guarded(points, g.clearance_m, far_method, g.near_tnr)
+        .context("choosing the own-link guard on the validation recordings' datapoints")?;
+    let guard = c.guard();
+    let far = c.far.threshold.clamp(0.0, 1.0);
+    let mut info = serde_json::json!({
+        "method": format!(
+            "{method} of the validation recordings' 0.3 s datapoints with the own link at {} m or more; \
+             within it, the lowest threshold with TNR >= {}",
+            g.clearance_m, g.near_tnr
+        ),
+        "threshold": far,
+        "tpr": c.confusion.tpr(),
+        "tnr": c.confusion.tnr(),
+        "far_tpr": c.far.tpr,
+        "far_tnr": c.far.tnr,
+        "n_positive": c.confusion.true_positives + c.confusion.false_negatives,
+        "n_negative": c.confusion.true_negatives + c.confusion.false_positives,
+        "own_guard": {
+            "clearance_m": guard.clearance_m,
+            "threshold": guard.threshold,
+            "near_tnr_target": g.near_tnr,
+            "near_negatives": c.near_negatives,
+            "near_false_positives": c.near_false_positives,
+            "near_positives": c.near_positives,
+            "near_true_positives": c.near_true_positives,
+        },
+    });
+    if let ThresholdRule::Tnr(t) = rule {
+        info["tnr_target"] = serde_json::json!(t);
+    }
+    Ok(ChosenThreshold {
+        threshold: far,
+        guard: Some(lsw_detect::OwnGuard {
+            threshold: guard.threshold.max(far),
+            ..guard
+        }),
+        source,
+        info,
+    })
 }
 
 /// Runs `aurasense train`.
@@ -636,10 +776,18 @@ pub fn run(a: Args) -> Result<()> {
     }
     check_flags(&a)?;
     let rule = ThresholdRule::from_flag("--threshold-tnr", a.threshold_tnr)?;
+    let guard = a.guard.rule()?;
     check_out(&a)?;
     lsw_nn::set_cpu_threads(threads);
     let t0 = Instant::now();
     let recs = data::recordings(&a.data, &a.train_days.0)?;
+    if guard.is_some() {
+        // the guard's threshold needs every validation recording's clearance: refuse
+        // now rather than after training
+        for r in &recs {
+            data::own_track(r).context("--own-guard")?;
+        }
+    }
     let (fs, carrier) = signal_of(&recs)?;
     let (cfg, tcfg) = configs(&a, fs, carrier)?;
     let fe = cfg.front_end.clone().context("no front end")?;
@@ -698,8 +846,15 @@ pub fn run(a: Args) -> Result<()> {
     let meta = trainer.meta().clone();
     let cnn = trainer.into_model();
     let model = Model::new(cnn.weights()?, DetectorInfo::default())?;
-    let (model, threshold_info) = match validation_threshold(&model, &val_recs, threads, rule)? {
-        Some(c) => (model.with_threshold(c.threshold, c.source)?, c.info),
+    let (model, threshold_info) = match validation_threshold(
+        &model, &val_recs, threads, rule, guard,
+    )? {
+        Some(c) => (
+            model
+                .with_threshold(c.threshold, c.source)?
+                .with_own_guard(c.guard)?,
+            c.info,
+        ),
         None => {
             eprintln!(
                 "train: the validation set lacks a class; keeping the paper's threshold {}",
