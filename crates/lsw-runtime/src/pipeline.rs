@@ -202,6 +202,84 @@ impl Step {
     }
 }
 
+/// The least own-link clearance of each window, gathered from the clearance of the
+/// analytic samples as they are scored (the source is asked once per scored stretch),
+/// in a ring of the windows a few blocks can touch. Window `j` covers analytic samples
+/// `[start + j * window, start + (j + 1) * window)`.
+#[derive(Debug)]
+struct WindowMins {
+    /// Analytic sample where window 0 starts (`context - window`).
+    start: i64,
+    window: usize,
+    /// The window each slot holds (`u64::MAX`: none) and its least clearance so far.
+    index: Vec<u64>,
+    least: Vec<f64>,
+}
+
+impl WindowMins {
+    /// A ring of `slots` windows (none: no clearance is kept).
+    fn new(start: i64, window: usize, slots: usize) -> Self {
+        Self {
+            start,
+            window: window.max(1),
+            index: vec![u64::MAX; slots],
+            least: vec![f64::INFINITY; slots],
+        }
+    }
+
+    /// Takes the clearance of analytic samples `first, first + 1, ...`.
+    fn add(&mut self, first: i64, clearance: &[f64]) {
+        let slots = self.index.len() as u64;
+        if slots == 0 {
+            return;
+        }
+        let w = self.window as i64;
+        let mut k = 0usize;
+        while k < clearance.len() {
+            let g = first + k as i64;
+            if g < self.start {
+                // warm-up samples before window 0
+                k += usize::try_from(self.start - g)
+                    .unwrap_or(usize::MAX)
+                    .min(clearance.len() - k);
+                continue;
+            }
+            let j = (g - self.start) / w;
+            let next = self.start + (j + 1) * w; // first sample of window j + 1
+            let end = usize::try_from(next - first)
+                .unwrap_or(usize::MAX)
+                .min(clearance.len());
+            let least = clearance[k..end]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            let j = j as u64;
+            let slot = (j % slots) as usize;
+            if self.index[slot] != j {
+                self.index[slot] = j;
+                self.least[slot] = f64::INFINITY;
+            }
+            self.least[slot] = self.least[slot].min(least);
+            k = end;
+        }
+    }
+
+    /// The least clearance of window `j`'s samples, and its slot freed; `None` when its
+    /// samples were not seen (or were overwritten: the ring was too short).
+    fn take(&mut self, j: u64) -> Option<f64> {
+        let slots = self.index.len() as u64;
+        if slots == 0 {
+            return None;
+        }
+        let slot = (j % slots) as usize;
+        if self.index[slot] != j {
+            return None;
+        }
+        self.index[slot] = u64::MAX;
+        Some(self.least[slot])
+    }
+}
+
 /// The streaming pipeline (see the module docs).
 #[derive(Debug)]
 pub struct Pipeline<R, S> {
@@ -210,10 +288,10 @@ pub struct Pipeline<R, S> {
     front: FrontEnd,
     scorer: StreamScorer,
     /// The own-link clearance, for a model with own-link channels or a detector with
-    /// an own-link guard, its block buffer and its window buffer.
+    /// an own-link guard, its block buffer, and each window's least clearance.
     own: Option<Box<dyn OwnClearance>>,
     own_buf: Vec<f64>,
-    own_window: Vec<f64>,
+    own_mins: WindowMins,
     detector: MeanDetector,
     watchdog: Watchdog,
     clock: Box<dyn Clock>,
@@ -349,11 +427,15 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
             } else {
                 Vec::new()
             },
-            own_window: if own.is_some() {
-                vec![0.0; cnn.window]
-            } else {
-                Vec::new()
-            },
+            own_mins: WindowMins::new(
+                cnn.context as i64 - cnn.window as i64,
+                cnn.window,
+                if own.is_some() {
+                    2 * (config.block_len / cnn.window.max(1) + 2)
+                } else {
+                    0
+                },
+            ),
             own,
             detector,
             watchdog,
@@ -631,9 +713,11 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                     self.origin + i64::try_from(self.scorer.samples_seen()).unwrap_or(i64::MAX);
                 let buf = &mut self.own_buf[..n];
                 match own.fill(first, self.sample_rate, buf) {
-                    Ok(()) => self
-                        .scorer
-                        .process_with_own(&self.z[i..i + n], buf, &mut self.probs),
+                    Ok(()) => {
+                        self.own_mins.add(first - self.origin, buf);
+                        self.scorer
+                            .process_with_own(&self.z[i..i + n], buf, &mut self.probs)
+                    }
                     Err(reason) => {
                         let err = RuntimeError::invalid(
                             "own",
@@ -709,19 +793,17 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         let j = self.stats.windows;
         let end = self.origin + (self.context + j * self.window) as i64;
         let start = end - self.window as i64;
-        let clearance_m = match &mut self.own {
-            Some(own) => {
-                let buf = &mut self.own_window;
-                own.fill(start, self.sample_rate, buf).map_err(|reason| {
-                    RuntimeError::invalid(
-                        "own",
-                        start as f64,
-                        format!("own-link clearance: {reason}"),
-                    )
-                })?;
-                Some(buf.iter().copied().fold(f64::INFINITY, f64::min))
-            }
-            None => None,
+        let clearance_m = if self.own.is_some() {
+            let least = self.own_mins.take(j).ok_or_else(|| {
+                RuntimeError::invalid(
+                    "own",
+                    j as f64,
+                    "the own-link clearance of this window's samples was not seen",
+                )
+            })?;
+            Some(least)
+        } else {
+            None
         };
         let w = WindowScore {
             index: j,

@@ -291,6 +291,22 @@ fn a_guarded_detector_decides_by_each_windows_own_link_clearance() {
         }
     }
     assert!(near > 0 && far > 0, "near {near}, far {far}");
+    // any block length gives the same windows, clearances and decisions
+    for block_len in [97, 4096] {
+        let other = offline::run_samples_with_own(
+            common::signal::wobbling_carrier(FS as usize * 2, 5, FS, CARRIER),
+            FS,
+            &model,
+            &PipelineConfig {
+                block_len,
+                ..cfg.clone()
+            },
+            Box::new(OwnTrack::new(&tr, &Linear).unwrap()),
+        )
+        .unwrap();
+        assert_eq!(other.windows, run.windows, "block {block_len}");
+        assert_eq!(other.decisions, run.decisions, "block {block_len}");
+    }
     // without the own-link input a run reports no clearance
     let plain = offline::run_samples(
         common::signal::wobbling_carrier(FS as usize, 5, FS, CARRIER),
