@@ -46,6 +46,13 @@ pub struct OwnGuard {
     pub threshold: f64,
 }
 
+impl OwnGuard {
+    /// Whether the guard applies at a clearance of `clearance_m` (below its own).
+    pub fn applies(&self, clearance_m: f64) -> bool {
+        clearance_m < self.clearance_m
+    }
+}
+
 /// When a stopped detector may clear (re-arm) again.
 ///
 /// Whatever the rule, a Clear also waits until [`DetectorConfig::hold_s`] has passed
@@ -211,7 +218,7 @@ impl DetectorConfig {
         };
         let c = clearance_m.ok_or(DetectError::MissingClearance)?;
         check_clearance(c)?;
-        Ok(if c < g.clearance_m {
+        Ok(if g.applies(c) {
             g.threshold
         } else {
             self.threshold

@@ -413,7 +413,7 @@ impl MeanDetector {
         self.next_decision += self.config.hop_windows as u64;
         let mean = self.mean();
         let threshold = match self.config.own_guard {
-            Some(g) if self.clearance.iter().any(|&c| c < g.clearance_m) => g.threshold,
+            Some(g) if self.clearance.iter().any(|&c| g.applies(c)) => g.threshold,
             _ => self.config.threshold,
         };
         let k = self.consumed;

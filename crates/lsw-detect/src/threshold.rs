@@ -266,11 +266,16 @@ pub fn choose_guarded(
             "must be in [0, 1]",
         ));
     }
+    // the guard's rule of which datapoints are near (its threshold is set below)
+    let rule = crate::OwnGuard {
+        clearance_m,
+        threshold: 1.0,
+    };
     let mut near = Vec::new();
     let (mut far_scores, mut far_labels) = (Vec::new(), Vec::new());
     for p in points {
         let c = p.clearance_m.ok_or(DetectError::MissingClearance)?;
-        if c < clearance_m {
+        if rule.applies(c) {
             near.push(p);
         } else {
             far_scores.push(p.score);
@@ -308,8 +313,7 @@ pub fn choose_guarded(
     let mut confusion = Confusion::default();
     let (mut near_fp, mut near_pos, mut near_tp) = (0, 0, 0);
     for p in points {
-        let c = p.clearance_m.unwrap_or(f64::INFINITY);
-        let is_near = c < clearance_m;
+        let is_near = rule.applies(p.clearance_m.unwrap_or(f64::INFINITY));
         let predicted = p.score
             >= if is_near {
                 near_threshold

@@ -112,7 +112,7 @@ impl Cut {
     /// Whether the guard applies to `p` (its least clearance is below the guard's).
     pub fn is_near(&self, p: &Datapoint) -> bool {
         match (self.guard, p.clearance_m) {
-            (Some(g), Some(c)) => c < g.clearance_m,
+            (Some(g), Some(c)) => g.applies(c),
             _ => false,
         }
     }
