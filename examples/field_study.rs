@@ -517,8 +517,8 @@ const RUNS: [Run; 35] = [
         "four-channel-slow-approaches-200",
         Some("0.995"),
     ),
-    // the same with a 4 cm guard: day 1's validation datapoints within 3 to 4 cm of
-    // the own link have no false positive either, so day 1 cannot choose between them
+    // the same with a 4 cm guard, which the day-1 self-detection table (binned at 3
+    // and 5 cm) does not rule out
     Run {
         own_guard: Some("0.04"),
         ..guard_of(

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_clearance, check_threshold, DetectError, Result};
+use crate::error::{check_clearance, check_guard_clearance, check_threshold, DetectError, Result};
 
 /// The paper's classifier window, 0.01 s (960 samples at 96 kHz).
 pub const PAPER_WINDOW_S: f64 = 0.01;
@@ -181,16 +181,7 @@ impl DetectorConfig {
             }
         }
         if let Some(g) = self.own_guard {
-            if !(g.clearance_m.is_finite()
-                && g.clearance_m > 0.0
-                && g.clearance_m <= MAX_GUARD_CLEARANCE_M)
-            {
-                return Err(DetectError::invalid(
-                    "own_guard.clearance_m",
-                    g.clearance_m,
-                    format!("must be finite, > 0 and at most {MAX_GUARD_CLEARANCE_M} m"),
-                ));
-            }
+            check_guard_clearance("own_guard.clearance_m", g.clearance_m)?;
             check_threshold(g.threshold)?;
             if g.threshold < self.threshold {
                 return Err(DetectError::invalid(

@@ -218,6 +218,20 @@ pub(crate) fn check_threshold(threshold: f64) -> Result<()> {
     }
 }
 
+/// A guard's clearance must be finite, > 0 and at most `MAX_GUARD_CLEARANCE_M`.
+pub(crate) fn check_guard_clearance(name: &'static str, clearance_m: f64) -> Result<()> {
+    let max = crate::MAX_GUARD_CLEARANCE_M;
+    if clearance_m.is_finite() && clearance_m > 0.0 && clearance_m <= max {
+        Ok(())
+    } else {
+        Err(DetectError::invalid(
+            name,
+            clearance_m,
+            format!("must be finite, > 0 and at most {max} m"),
+        ))
+    }
+}
+
 /// A clearance must be a finite distance `>= 0` in metres (`+inf`: nothing near).
 pub(crate) fn check_clearance(clearance_m: f64) -> Result<()> {
     if clearance_m >= 0.0 {

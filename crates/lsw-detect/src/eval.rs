@@ -47,7 +47,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{DetectorConfig, PAPER_RESPONSE_TIME_S};
 use crate::detector::{window_mean, Detector, EventKind, MeanDetector};
-use crate::error::{check_probabilities, DetectError, Result};
+use crate::error::{check_clearance, check_probabilities, DetectError, Result};
 use crate::roc::{Confusion, Intermediate, Roc};
 use crate::threshold::ThresholdChoice;
 
@@ -278,7 +278,7 @@ fn check_trial(t: &TrialScores) -> Result<()> {
                 t.scores.len()
             )));
         }
-        if let Some(x) = c.iter().find(|x| x.is_nan() || **x < 0.0) {
+        if let Some(x) = c.iter().find(|&&x| check_clearance(x).is_err()) {
             return Err(bad(format!("own-link clearance {x} m is not >= 0")));
         }
     }

@@ -246,19 +246,7 @@ pub fn choose_guarded(
     far_method: ThresholdMethod,
     near_tnr: f64,
 ) -> Result<GuardedChoice> {
-    if !(clearance_m.is_finite()
-        && clearance_m > 0.0
-        && clearance_m <= crate::MAX_GUARD_CLEARANCE_M)
-    {
-        return Err(DetectError::invalid(
-            "clearance_m",
-            clearance_m,
-            format!(
-                "must be finite, > 0 and at most {} m",
-                crate::MAX_GUARD_CLEARANCE_M
-            ),
-        ));
-    }
+    crate::error::check_guard_clearance("clearance_m", clearance_m)?;
     if !(near_tnr.is_finite() && (0.0..=1.0).contains(&near_tnr)) {
         return Err(DetectError::invalid(
             "near_tnr",

@@ -596,12 +596,14 @@ impl GuardRule {
         if !(c.is_finite() && c > 0.0 && c <= max) {
             bail!("--own-guard {c}: must be above 0 and at most {max} m");
         }
-        if !(guard_tnr.is_finite() && guard_tnr > 0.0 && guard_tnr <= 1.0) {
-            bail!("--guard-tnr {guard_tnr}: must be above 0 and at most 1");
-        }
+        let ThresholdRule::Tnr(near_tnr) =
+            ThresholdRule::from_flag("--guard-tnr", Some(guard_tnr))?
+        else {
+            bail!("--guard-tnr: a TNR is needed");
+        };
         Ok(Some(Self {
             clearance_m: c,
-            near_tnr: guard_tnr,
+            near_tnr,
         }))
     }
 }
@@ -759,10 +761,7 @@ fn guarded_threshold(
     }
     Ok(ChosenThreshold {
         threshold: far,
-        guard: Some(lsw_detect::OwnGuard {
-            threshold: guard.threshold.max(far),
-            ..guard
-        }),
+        guard: Some(guard),
         source,
         info,
     })
