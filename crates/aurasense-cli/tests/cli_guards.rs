@@ -454,6 +454,12 @@ fn huge_value_cases(
             "between 1 and 12",
         ),
         (
+            train(&["--context", "1e9"]),
+            "--context",
+            big,
+            "from 0.01 to 1 s",
+        ),
+        (
             train(&["--recal", "1e9"]),
             "--recal",
             big,
@@ -671,6 +677,7 @@ fn every_range_is_documented_in_help() {
                 "1..=1024",
                 "32768",
                 "1..=12",
+                "from 0.01 to 1 s",
                 "[0, 1)",
                 "0..=256",
                 "at most 64",

@@ -292,6 +292,64 @@ fn score_csv_follows_the_time_base_and_matches_eval() {
     }
 }
 
+#[test]
+fn a_longer_context_starts_the_windows_later_and_keeps_the_datapoints() {
+    let f = fixture();
+    let model = f.dir.join("model-context-0.6");
+    common::train_tiny(&f.data, &model, &["--context", "0.6"]);
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["context"], 57_600, "0.6 s at 96 kHz");
+    // the window grid of score_csv_follows_the_time_base_and_matches_eval, with 0.6 s
+    // of context before the first window's end instead of 0.3 s
+    let (wav, _) = negative_wav(f);
+    let out = f.dir.join("scores-context-0.6.csv");
+    ok(&["score", &s(&wav), "--model", &s(&model), "--out", &s(&out)]);
+    let (_, rows) = csv(&out);
+    let n = lsw_hw::wav::read_mono(&wav, None).unwrap().len();
+    assert_eq!(rows.len(), (n - 32 - 1920 - 57_600) / 960 + 1);
+    for (k, r) in rows.iter().enumerate() {
+        let t: f64 = r[0].parse().unwrap();
+        assert!((t - (1920.0 + 57_600.0 + 960.0 * k as f64) / 96_000.0).abs() < 1e-6);
+    }
+    // one positive datapoint per approach whatever the context; the obstacle-free
+    // recordings lose the 0.3 s datapoints that end before 0.6 s of context
+    let json = |m: &Path| -> serde_json::Value {
+        let out = common::eval(&f.data, m, &["--json"]);
+        serde_json::from_str(&out).unwrap()
+    };
+    let (short, long) = (json(&f.model), json(&model));
+    assert_eq!(long["n_positive"], short["n_positive"]);
+    assert!(long["n_negative"].as_u64().unwrap() < short["n_negative"].as_u64().unwrap());
+    // not a whole number of 0.01 s windows, or longer than 1 s
+    let never = f.dir.join("never");
+    for bad in ["0.305", "1.01", "0", "nan"] {
+        let msg = train_refused(f, &never, &["--context", bad]);
+        assert!(
+            msg.contains("--context") && msg.contains("from 0.01 to 1 s"),
+            "{msg}"
+        );
+    }
+    // the paper's inputs are the paper's, over its 0.3 s
+    let msg = train_refused(f, &never, &["--paper-inputs", "--context", "0.6"]);
+    assert!(
+        msg.contains("--paper-inputs") && msg.contains("0.3 s"),
+        "{msg}"
+    );
+    assert!(!never.exists());
+}
+
+/// `train --data <fixture> --out OUT EXTRA...`, which must fail with exit 1: its
+/// message.
+fn train_refused(f: &Fixture, out: &Path, extra: &[&str]) -> String {
+    let (data, out) = (s(&f.data), s(out));
+    let mut args = vec!["train", "--data", &data, "--out", &out];
+    args.extend_from_slice(extra);
+    let (code, msg) = fails(&args);
+    assert_eq!(code, 1, "{extra:?}: {msg}");
+    msg
+}
+
 fn events(stdout: &str) -> Vec<serde_json::Value> {
     stdout
         .lines()
@@ -475,27 +533,10 @@ fn bad_input_gives_one_line_and_a_nonzero_exit() {
     let (code, msg) = fails(&["run", "--source", "sim:nowhere", "--model", &m]);
     assert_eq!(code, 1);
     assert!(msg.contains("nowhere"), "{msg}");
-    let (code, msg) = fails(&[
-        "train",
-        "--data",
-        &s(&f.data),
-        "--out",
-        &s(&f.dir.join("m2")),
-        "--features",
-        "colour",
-    ]);
-    assert_eq!(code, 1);
+    let m2 = f.dir.join("m2");
+    let msg = train_refused(f, &m2, &["--features", "colour"]);
     assert!(msg.contains("colour"), "{msg}");
-    let (code, msg) = fails(&[
-        "train",
-        "--data",
-        &s(&f.data),
-        "--out",
-        &s(&f.dir.join("m2")),
-        "--steps",
-        "1000000000",
-    ]);
-    assert_eq!(code, 1);
+    let msg = train_refused(f, &m2, &["--steps", "1000000000"]);
     assert!(msg.contains("--steps"), "{msg}");
     let (code, msg) = fails(&["bench", "--preset", "fast", "--batch", "0"]);
     assert_eq!(code, 1);

@@ -254,6 +254,7 @@ fn cnn_flags_are_refused_with_the_svm() {
         &["--paper-inputs"],
         &["--channels", "4"],
         &["--lr", "0.01"],
+        &["--context", "0.6"],
     ] {
         let mut args = vec![
             "train",

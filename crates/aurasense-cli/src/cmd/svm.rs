@@ -255,6 +255,7 @@ fn cnn_only_flags(a: &train::Args) -> Result<Vec<&'static str>> {
     flag(a.batch.is_some(), "--batch");
     flag(a.channels.is_some(), "--channels");
     flag(a.layers.is_some(), "--layers");
+    flag(a.context != d.context, "--context");
     flag(a.val_fraction != d.val_fraction, "--val-fraction");
     flag(a.threshold_tnr.is_some(), "--threshold-tnr");
     flag(a.guard.own_guard.is_some(), "--own-guard");

@@ -89,12 +89,12 @@ pub struct Args {
     /// configuration that does best on the held-out day.
     #[arg(long, default_value = "envelope,phase,context,context_phase")]
     pub features: String,
-    /// Normalisation over the 0.3 s context: `carrier` (carrier-relative, detrended;
+    /// Normalisation over the context (`--context`): `carrier` (carrier-relative, detrended;
     /// the default, best on the held-out day) or `zscore` (the paper's).
     #[arg(long, default_value = "carrier")]
     pub norm: String,
     /// The paper's inputs exactly: envelope and phase, z-scored over 0.3 s (overrides
-    /// --features and --norm).
+    /// --features and --norm; refused with another --context).
     #[arg(long)]
     pub paper_inputs: bool,
     /// Analytic signal of the front end: `stream` (FIR Hilbert, default) or `block`
@@ -145,6 +145,12 @@ pub struct Args {
     /// Convolution layers, 1..=12 (7, the paper's).
     #[arg(long, value_name = "N", value_parser = util::parse_size)]
     pub layers: Option<usize>,
+    /// Normalisation context, s: the trailing stretch each 0.01 s window is normalised
+    /// over and the context channels show, a whole number of windows from 0.01 to 1 s
+    /// (0.3, the paper's). Approaches need this much recording before their positive
+    /// window.
+    #[arg(long, value_name = "S", default_value_t = 0.3)]
+    pub context: f64,
     /// Choose the detector threshold as the lowest at which the validation recordings'
     /// 0.3 s datapoints reach this TNR, (0, 1] (a false-stop budget), instead of the
     /// knee of their ROC.
@@ -212,6 +218,28 @@ pub fn parse_analytic(s: &str) -> Result<AnalyticMode> {
     }
 }
 
+/// The network's window, s (the paper's 0.01 s).
+const WINDOW_S: f64 = 0.01;
+/// The paper's context, in windows (0.3 s).
+const PAPER_CONTEXT_WINDOWS: usize = 30;
+/// Longest `--context`, in windows (1 s).
+const MAX_CONTEXT_WINDOWS: usize = 100;
+
+/// `--context` in windows: a whole number of [`WINDOW_S`] from 1 to
+/// [`MAX_CONTEXT_WINDOWS`].
+fn context_windows(s: f64) -> Result<usize> {
+    let n = (s / WINDOW_S).round();
+    if !(s.is_finite() && (1.0..=MAX_CONTEXT_WINDOWS as f64).contains(&n))
+        || (n * WINDOW_S - s).abs() > 1e-9
+    {
+        bail!(
+            "--context {s}: must be a whole number of {WINDOW_S} s windows from {WINDOW_S} to {} s",
+            MAX_CONTEXT_WINDOWS as f64 * WINDOW_S
+        );
+    }
+    Ok(n as usize)
+}
+
 fn bounded(name: &str, v: Option<usize>, lo: usize, hi: usize) -> Result<Option<usize>> {
     util::check_count_opt(name, v, lo, hi, "")
 }
@@ -245,6 +273,13 @@ fn check_flags(a: &Args) -> Result<()> {
     let channels = bounded("--channels", a.channels, 1, MAX_CHANNELS)?
         .unwrap_or_else(|| a.preset.cnn().channels);
     bounded("--layers", a.layers, 1, MAX_LAYERS)?;
+    if context_windows(a.context)? != PAPER_CONTEXT_WINDOWS && a.paper_inputs {
+        bail!(
+            "--context {}: --paper-inputs are the paper's, over its {} s context",
+            a.context,
+            PAPER_CONTEXT_WINDOWS as f64 * WINDOW_S
+        );
+    }
     let batch = bounded("--batch", a.batch, 1, MAX_BATCH)?
         .unwrap_or_else(|| a.preset.train().positives_per_batch);
     let most = (MAX_BATCH_CHANNELS / channels.max(1)).clamp(1, MAX_BATCH);
@@ -352,9 +387,9 @@ fn configs(a: &Args, fs: f64, carrier: f64) -> Result<(CnnConfig, TrainConfig)> 
     if let Some(l) = bounded("--layers", a.layers, 1, MAX_LAYERS)? {
         cfg.layers = l;
     }
-    // 0.01 s windows and a 0.3 s context at this rate (the paper's, in samples at 96 kHz)
-    cfg.window = (0.01 * fs).round() as usize;
-    cfg.context = 30 * cfg.window;
+    // 0.01 s windows (the paper's) and a context of whole windows at this rate
+    cfg.window = (WINDOW_S * fs).round() as usize;
+    cfg.context = context_windows(a.context)? * cfg.window;
     cfg.validate().context("invalid network configuration")?;
     let mut t = TrainConfig {
         seed: a.seed,
@@ -461,8 +496,9 @@ fn sequence(
             );
             if a < (cfg.context - cfg.window) as i64 || b > z.len() as i64 {
                 bail!(
-                    "{}: impact at {t} s leaves no full positive window with its 0.3 s context",
-                    rec.meta.id
+                    "{}: impact at {t} s leaves no full positive window with its {} s context",
+                    rec.meta.id,
+                    cfg.context as f64 / fs
                 );
             }
             let (a, b) = (a as usize, b as usize);
