@@ -56,6 +56,10 @@
 //! | `four-channel-slow-approaches-200-guard-tnr` | the same guard, its threshold beyond 3 cm the lowest with validation TNR ≥ 99.5 % there (`--tnr 0.995 --own-guard 0.03`) | the same | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200-guard-4cm` | the guard of `four-channel-slow-approaches-200-guard` at 4 cm (`--own-guard 0.04`) | the same | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200-seed-2-guard`, `four-channel-motion-negatives-200-guard`, `four-channel-more-slow-approaches-200-guard` | the guard of `four-channel-slow-approaches-200-guard` for those runs' models | their data | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-context-0.6` | as `four-channel-slow-approaches-200`, with a 0.6 s normalisation context instead of the paper's 0.3 s (`train --context 0.6`) | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-context-0.6-tnr` | its model at validation TNR ≥ 99.5 % (`threshold --tnr 0.995`) | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-context-0.6-guard` | its model with the guard of `four-channel-slow-approaches-200-guard` | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-context-0.6-seed-2`, `-seed-2-guard` | `four-channel-slow-approaches-200-context-0.6` and its `-guard` run with training seed `--seed` + 1 | the same | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -345,6 +349,10 @@ const LONGER: &[&str] = &["--epochs", "100", "--patience", "25", "--cosine", "0.
 /// [`LONGER`] stretched to up to 200 epochs with patience 50: both balanced runs had
 /// their best epoch at 97 of 100, at the end of the cosine decay.
 const LONGEST: &[&str] = &["--epochs", "200", "--patience", "50", "--cosine", "0.05"];
+/// A 0.6 s normalisation context instead of the paper's 0.3 s: a slow approach crosses
+/// fewer than 5 fringes in a 0.3 s datapoint, and its fringe rate then lies in the band
+/// of the arm's own slow swing; twice the context holds the approach's faster part too.
+const CONTEXT_06: &[&str] = &["--context", "0.6"];
 const SVM: &[&str] = &["--classifier", "svm"];
 /// The own-link channels beside the sound.
 const OWN_INPUTS: &[&str] = &[
@@ -404,7 +412,7 @@ const fn guard_of(name: &'static str, of: &'static str, tnr: Option<&'static str
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 35] = [
+const RUNS: [Run; 40] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     Run {
         train_day: "2",
@@ -540,6 +548,37 @@ const RUNS: [Run; 35] = [
     guard_of(
         "four-channel-more-slow-approaches-200-guard",
         "four-channel-more-slow-approaches-200",
+        None,
+    ),
+    day1(
+        "four-channel-slow-approaches-200-context-0.6",
+        &[LONGEST, CONTEXT_06],
+        SLOW_APPROACHES,
+        MOVING,
+    ),
+    tnr_of(
+        "four-channel-slow-approaches-200-context-0.6-tnr",
+        "four-channel-slow-approaches-200-context-0.6",
+        "0.995",
+    ),
+    guard_of(
+        "four-channel-slow-approaches-200-context-0.6-guard",
+        "four-channel-slow-approaches-200-context-0.6",
+        None,
+    ),
+    // the same with the next training seed
+    Run {
+        seed_offset: 1,
+        ..day1(
+            "four-channel-slow-approaches-200-context-0.6-seed-2",
+            &[LONGEST, CONTEXT_06],
+            SLOW_APPROACHES,
+            MOVING,
+        )
+    },
+    guard_of(
+        "four-channel-slow-approaches-200-context-0.6-seed-2-guard",
+        "four-channel-slow-approaches-200-context-0.6-seed-2",
         None,
     ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
