@@ -189,8 +189,8 @@ pub fn run_recording(
     clearance: bool,
 ) -> Result<RecordingRun> {
     let fs = rec.meta.sample_rate;
-    let detector = cfg.detector.as_ref().unwrap_or(&model.detector().detector);
-    let run = if clearance || model.config().needs_own() || detector.own_guard.is_some() {
+    let guarded = cfg.detector_for(model).own_guard.is_some();
+    let run = if clearance || model.config().needs_own() || guarded {
         let own = own_track(rec)?;
         offline::run_samples_with_own(x, fs, model, cfg, Box::new(own))
     } else {

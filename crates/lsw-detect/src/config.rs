@@ -47,6 +47,16 @@ pub struct OwnGuard {
 }
 
 impl OwnGuard {
+    /// Checks a guard clearance, m: finite, above 0 and at most
+    /// [`MAX_GUARD_CLEARANCE_M`] (the rule [`DetectorConfig::validate`] applies to
+    /// [`OwnGuard::clearance_m`]).
+    ///
+    /// # Errors
+    /// [`DetectError::InvalidParameter`] naming `clearance_m` otherwise.
+    pub fn check_clearance(clearance_m: f64) -> Result<()> {
+        check_guard_clearance("clearance_m", clearance_m)
+    }
+
     /// Whether the guard applies at a clearance of `clearance_m` (below its own).
     pub fn applies(&self, clearance_m: f64) -> bool {
         clearance_m < self.clearance_m

@@ -110,6 +110,12 @@ impl Default for PipelineConfig {
 }
 
 impl PipelineConfig {
+    /// The detector a pipeline with this config runs for `model`: this config's, else
+    /// the model's.
+    pub fn detector_for<'a>(&'a self, model: &'a Model) -> &'a DetectorConfig {
+        self.detector.as_ref().unwrap_or(&model.detector().detector)
+    }
+
     /// The same config for a run over a file: the watchdog (this config's, else the
     /// model's, else the default) without its wall-clock checks, which would measure
     /// the machine's load rather than the sensor.
@@ -344,11 +350,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                  clearance beside the sound (Pipeline::with_own)",
             ));
         }
-        let guarded = config
-            .detector
-            .as_ref()
-            .unwrap_or(&model.detector().detector);
-        if guarded.own_guard.is_some() {
+        if config.detector_for(model).own_guard.is_some() {
             return Err(RuntimeError::model(
                 "",
                 "the detector has an own-link guard: it needs the arm's own-link clearance \
@@ -400,11 +402,8 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
                 StreamScorer::int8(model.weights(), calib, config.max_batch)?
             }
         };
-        let det_cfg = config
-            .detector
-            .clone()
-            .unwrap_or_else(|| model.detector().detector.clone());
-        let detector = MeanDetector::new(&det_cfg)?;
+        let det_cfg = config.detector_for(model);
+        let detector = MeanDetector::new(det_cfg)?;
         let wd_cfg = config
             .watchdog
             .clone()
@@ -792,7 +791,6 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
     fn window_scored(&mut self, score: f32, out: &mut impl FnMut(Output<'_>)) -> Result<()> {
         let j = self.stats.windows;
         let end = self.origin + (self.context + j * self.window) as i64;
-        let start = end - self.window as i64;
         let clearance_m = if self.own.is_some() {
             let least = self.own_mins.take(j).ok_or_else(|| {
                 RuntimeError::invalid(
@@ -807,7 +805,7 @@ impl<R: Recorder, S: StopSink> Pipeline<R, S> {
         };
         let w = WindowScore {
             index: j,
-            start_sample: u64::try_from(start).unwrap_or(0),
+            start_sample: u64::try_from(end - self.window as i64).unwrap_or(0),
             end: clock(end, self.sample_rate),
             score,
             clearance_m,

@@ -221,7 +221,7 @@ pub fn parse_analytic(s: &str) -> Result<AnalyticMode> {
 /// The network's window, s (the paper's 0.01 s).
 const WINDOW_S: f64 = 0.01;
 /// The paper's context, in windows (0.3 s).
-const PAPER_CONTEXT_WINDOWS: usize = 30;
+const PAPER_CONTEXT_WINDOWS: usize = lsw_nn::PAPER_CONTEXT / lsw_nn::PAPER_WINDOW;
 /// Longest `--context`, in windows (1 s).
 const MAX_CONTEXT_WINDOWS: usize = 100;
 
@@ -628,10 +628,7 @@ impl GuardRule {
         let Some(c) = own_guard else {
             return Ok(None);
         };
-        let max = lsw_detect::MAX_GUARD_CLEARANCE_M;
-        if !(c.is_finite() && c > 0.0 && c <= max) {
-            bail!("--own-guard {c}: must be above 0 and at most {max} m");
-        }
+        lsw_detect::OwnGuard::check_clearance(c).with_context(|| format!("--own-guard {c}"))?;
         let ThresholdRule::Tnr(near_tnr) =
             ThresholdRule::from_flag("--guard-tnr", Some(guard_tnr))?
         else {
