@@ -21,9 +21,11 @@
 //! 576`), and a seventh of slow approaches alone (`--session 6 --days 1 --negatives 0
 //! --hand-speed 0.1,0.2`: 576, each hand peaking at 10 to 20 cm/s, or faster where the
 //! approach must start 0.15 s into the recording), and an eighth of as many slow
-//! approaches again (`--session 7`, the same flags). It then trains on the
-//! training day and evaluates on the held-out day through the streaming pipeline, for
-//! each of these runs:
+//! approaches again (`--session 7`, the same flags); for the reversed split of the
+//! slow-approach runs it simulates sessions 1 to 6 again on both days (the same flags
+//! without `--days 1`: day 1 is the same recordings again, day 2 is new). It then
+//! trains on the training day and evaluates on the held-out day through the streaming
+//! pipeline, for each of these runs:
 //!
 //! | run | classifier and inputs | data | split |
 //! | --- | --- | --- | --- |
@@ -60,6 +62,9 @@
 //! | `four-channel-slow-approaches-200-context-0.6-tnr` | its model at validation TNR ≥ 99.5 % (`threshold --tnr 0.995`) | the same | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200-context-0.6-guard` | its model with the guard of `four-channel-slow-approaches-200-guard` | the same | day 1 → day 2 |
 //! | `four-channel-slow-approaches-200-context-0.6-seed-2`, `-seed-2-guard` | `four-channel-slow-approaches-200-context-0.6` and its `-guard` run with training seed `--seed` + 1 | the same | day 1 → day 2 |
+//! | `four-channel-slow-approaches-200-context-0.6-reversed` | as `four-channel-slow-approaches-200-context-0.6` | the same sessions, day 2 of each (sessions 1 to 6 simulated on both days) | train day 2, test day 1 |
+//! | `four-channel-slow-approaches-200-context-0.6-reversed-guard` | its model with the guard of `four-channel-slow-approaches-200-guard`, chosen on day 2 | the same | day 2 → day 1 |
+//! | `four-channel-slow-approaches-200-context-0.6-seed-2-reversed`, `-seed-2-reversed-guard` | the same two with training seed `--seed` + 1 | the same | day 2 → day 1 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -74,6 +79,12 @@
 //! tables follow on its training day's validation recordings (`eval --validation`: its
 //! errors before any test day). They are also written to `DIR/<run>.json` (the
 //! validation tables as `validation_self_detection` and `validation_detection_by_wave`).
+//! For each pair of runs that splits the days both ways (`four-channel` and
+//! `four-channel-reversed`, and the 0.6 s context runs of both seeds with and without
+//! the guard) whose two summaries are in `DIR`,
+//! Table II follows after the runs over both held-out days, as the paper counts
+//! it (48 approaches a moving object: its 93.8 % is 45 of 48), also written to
+//! `DIR/both-days-<reversed run>.json`.
 //! `--reuse` keeps datasets and models that already exist; `--only` picks runs (and
 //! simulates only what they need).
 
@@ -153,8 +164,22 @@ const SESSION_5_DAY_1: &[&str] = &["--session", "5", "--trials", "0", "--days", 
 const SESSION_6_DAY_1: &[&str] = &["--session", "6", "--days", "1", "--hand-speed", "0.1,0.2"];
 /// As many slow approaches again, of an eighth session on day 1.
 const SESSION_7_DAY_1: &[&str] = &["--session", "7", "--days", "1", "--hand-speed", "0.1,0.2"];
+/// Sessions 1 to 6 on both days (the simulator's default `--days 2`), for the reversed
+/// split: day 1 of each is the same recordings as its day-1 dataset above (a day's
+/// recordings do not depend on how many days are simulated), day 2 is new.
+const SESSION_1_BOTH_DAYS: &[&str] = &["--session", "1", "--trials", "0"];
+/// Session 2 on both days.
+const SESSION_2_BOTH_DAYS: &[&str] = &["--session", "2"];
+/// Session 3 on both days.
+const SESSION_3_BOTH_DAYS: &[&str] = &["--session", "3"];
+/// Session 4 on both days.
+const SESSION_4_BOTH_DAYS: &[&str] = &["--session", "4", "--trials", "0"];
+/// Session 5 on both days.
+const SESSION_5_BOTH_DAYS: &[&str] = &["--session", "5", "--trials", "0"];
+/// Session 6 on both days.
+const SESSION_6_BOTH_DAYS: &[&str] = &["--session", "6", "--hand-speed", "0.1,0.2"];
 
-const DATA: [Data; 13] = [
+const DATA: [Data; 22] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -265,6 +290,80 @@ const DATA: [Data; 13] = [
         flags: SESSION_7_DAY_1,
         negatives: Some("0"),
     },
+    // Sessions 1 to 6 again on both days, for a reversed split of the slow-approach
+    // runs (their day 2 for training; day 1 is the same recordings as above).
+    Data {
+        key: "moving-negatives-both-days",
+        dir: "data-moving-negatives-both-days",
+        scenario: "field-moving-arm",
+        trials: None,
+        flags: SESSION_1_BOTH_DAYS,
+        negatives: Some("288"),
+    },
+    Data {
+        key: "static-negatives-both-days",
+        dir: "data-static-negatives-both-days",
+        scenario: "field-moving-arm-static-object",
+        trials: None,
+        flags: SESSION_1_BOTH_DAYS,
+        negatives: Some("60"),
+    },
+    Data {
+        key: "moving-positives-both-days",
+        dir: "data-moving-positives-both-days",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_2_BOTH_DAYS,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "static-positives-both-days",
+        dir: "data-static-positives-both-days",
+        scenario: "field-moving-arm-static-object",
+        trials: Some(false),
+        flags: SESSION_2_BOTH_DAYS,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "moving-positives-3-both-days",
+        dir: "data-moving-positives-3-both-days",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_3_BOTH_DAYS,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "static-positives-3-both-days",
+        dir: "data-static-positives-3-both-days",
+        scenario: "field-moving-arm-static-object",
+        trials: Some(false),
+        flags: SESSION_3_BOTH_DAYS,
+        negatives: Some("0"),
+    },
+    Data {
+        key: "static-negatives-4-both-days",
+        dir: "data-static-negatives-4-both-days",
+        scenario: "field-moving-arm-static-object",
+        trials: None,
+        flags: SESSION_4_BOTH_DAYS,
+        negatives: Some("480"),
+    },
+    Data {
+        key: "moving-negatives-5-both-days",
+        dir: "data-moving-negatives-5-both-days",
+        scenario: "field-moving-arm",
+        trials: None,
+        flags: SESSION_5_BOTH_DAYS,
+        negatives: Some("576"),
+    },
+    Data {
+        key: "moving-slow-6-both-days",
+        dir: "data-moving-slow-6-both-days",
+        scenario: "field-moving-arm",
+        trials: Some(true),
+        flags: SESSION_6_BOTH_DAYS,
+        negatives: Some("0"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -338,6 +437,21 @@ const SESSION_6: &[&str] = &["moving-slow-6"];
 const SESSION_7: &[&str] = &["moving-slow-7"];
 /// [`BALANCED_MOTION`] with a seventh session of slow approaches.
 const SLOW_APPROACHES: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6];
+/// [`SLOW_APPROACHES`] on both days, for the reversed split: the same sessions, in
+/// the same order, with sessions 1 to 6 simulated on both days.
+const SLOW_APPROACHES_BOTH_DAYS: &[&[&str]] = &[&[
+    "moving",
+    "static",
+    "moving-negatives-both-days",
+    "static-negatives-both-days",
+    "moving-positives-both-days",
+    "static-positives-both-days",
+    "moving-positives-3-both-days",
+    "static-positives-3-both-days",
+    "static-negatives-4-both-days",
+    "moving-negatives-5-both-days",
+    "moving-slow-6-both-days",
+]];
 /// [`SLOW_APPROACHES`] with an eighth session of slow approaches.
 const MORE_SLOW_APPROACHES: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6, SESSION_7];
 
@@ -411,14 +525,19 @@ const fn guard_of(name: &'static str, of: &'static str, tnr: Option<&'static str
     }
 }
 
-/// The runs, in this order (see the module docs).
-const RUNS: [Run; 40] = [
-    day1("four-channel", &[], &[MOVING], MOVING),
+/// `r` with the days swapped: trained on day 2, tested on day 1.
+const fn reversed(r: Run) -> Run {
     Run {
         train_day: "2",
         test_day: "1",
-        ..day1("four-channel-reversed", &[], &[MOVING], MOVING)
-    },
+        ..r
+    }
+}
+
+/// The runs, in this order (see the module docs).
+const RUNS: [Run; 44] = [
+    day1("four-channel", &[], &[MOVING], MOVING),
+    reversed(day1("four-channel-reversed", &[], &[MOVING], MOVING)),
     day1("paper-inputs", &[&["--paper-inputs"]], &[MOVING], MOVING),
     day1(
         "analytic-parts",
@@ -581,11 +700,107 @@ const RUNS: [Run; 40] = [
         "four-channel-slow-approaches-200-context-0.6-seed-2",
         None,
     ),
+    // `four-channel-slow-approaches-200-context-0.6` with the days swapped (the paper's
+    // second split for Table II), and its guard chosen on day 2
+    reversed(day1(
+        "four-channel-slow-approaches-200-context-0.6-reversed",
+        &[LONGEST, CONTEXT_06],
+        SLOW_APPROACHES_BOTH_DAYS,
+        MOVING,
+    )),
+    reversed(guard_of(
+        "four-channel-slow-approaches-200-context-0.6-reversed-guard",
+        "four-channel-slow-approaches-200-context-0.6-reversed",
+        None,
+    )),
+    // the same with the next training seed
+    Run {
+        seed_offset: 1,
+        ..reversed(day1(
+            "four-channel-slow-approaches-200-context-0.6-seed-2-reversed",
+            &[LONGEST, CONTEXT_06],
+            SLOW_APPROACHES_BOTH_DAYS,
+            MOVING,
+        ))
+    },
+    reversed(guard_of(
+        "four-channel-slow-approaches-200-context-0.6-seed-2-reversed-guard",
+        "four-channel-slow-approaches-200-context-0.6-seed-2-reversed",
+        None,
+    )),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-arm", &[SVM], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-object", &[SVM], &[&["static"]], &["static"]),
     day1("svm-moving-arm", &[SVM], &[MOVING], MOVING),
 ];
+
+/// Pairs of runs that split the days both ways (day 1 → 2, day 2 → 1): the paper's
+/// Table II counts each object's approaches of both held-out days, 48 a moving object
+/// (its 93.8 % is 45 of 48), each day tested by the model trained on the other.
+const BOTH_SPLITS: [(&str, &str); 5] = [
+    ("four-channel", "four-channel-reversed"),
+    (
+        "four-channel-slow-approaches-200-context-0.6",
+        "four-channel-slow-approaches-200-context-0.6-reversed",
+    ),
+    (
+        "four-channel-slow-approaches-200-context-0.6-guard",
+        "four-channel-slow-approaches-200-context-0.6-reversed-guard",
+    ),
+    (
+        "four-channel-slow-approaches-200-context-0.6-seed-2",
+        "four-channel-slow-approaches-200-context-0.6-seed-2-reversed",
+    ),
+    (
+        "four-channel-slow-approaches-200-context-0.6-seed-2-guard",
+        "four-channel-slow-approaches-200-context-0.6-seed-2-reversed-guard",
+    ),
+];
+
+/// Table II over both held-out days for the pair `(forward, reversed)` from their
+/// `DIR/<run>.json` ([`study::both_days`]), printed and returned (`None` if either run
+/// has not been run yet).
+///
+/// # Errors
+/// A summary that cannot be read, or as [`study::both_days`].
+fn both_days_table(out: &Path, forward: &str, reversed: &str) -> Result<Option<serde_json::Value>> {
+    let read = |run: &str| -> Result<Option<serde_json::Value>> {
+        let f = out.join(format!("{run}.json"));
+        if !f.is_file() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&f).with_context(|| format!("{}", f.display()))?;
+        Ok(Some(
+            serde_json::from_str(&text).with_context(|| format!("{}", f.display()))?,
+        ))
+    };
+    let (Some(a), Some(b)) = (read(forward)?, read(reversed)?) else {
+        return Ok(None);
+    };
+    let t = study::both_days(&a, &b).with_context(|| format!("{forward} and {reversed}"))?;
+    println!("\n## Table II over both held-out days: {forward} (day 2) and {reversed} (day 1)\n");
+    println!("| object | paper (0.717) | n | day 2, day-1 threshold | day 1, day-2 threshold | both days, own thresholds | both days, 0.717 |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for (object, paper) in study::PAPER_TABLE_II {
+        let o = &t["per_object"][study::sim_name(object).as_str()];
+        if o.is_null() {
+            continue; // not in this study
+        }
+        println!(
+            "| {object} | {paper:.1} | {} | {} | {} | {} | {} |",
+            o["n"],
+            study::pct(&o["tpr_forward"]),
+            study::pct(&o["tpr_reversed"]),
+            study::pct(&o["tpr"]),
+            study::pct(&o["tpr_at_paper_threshold"]),
+        );
+    }
+    println!(
+        "\n{} of {} objects at >= 95 % over both days at their own thresholds",
+        t["objects_at_95"], t["objects"]
+    );
+    Ok(Some(t))
+}
 
 fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
     let dir = o.out.join(d.dir);
@@ -761,6 +976,14 @@ fn run(o: Opts) -> Result<()> {
             &o.out.join(format!("{name}.json")),
             &serde_json::to_string_pretty(&summary)?,
         )?;
+    }
+    for (forward, reversed) in BOTH_SPLITS {
+        if let Some(t) = both_days_table(&o.out, forward, reversed)? {
+            aurasense_cli::util::write_string_atomic(
+                &o.out.join(format!("both-days-{reversed}.json")),
+                &serde_json::to_string_pretty(&t)?,
+            )?;
+        }
     }
     Ok(())
 }

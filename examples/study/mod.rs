@@ -227,6 +227,91 @@ pub fn tables(ev: &Evaluation, train_day: &str, test_day: &str) -> Result<serde_
     }))
 }
 
+/// Table II over both held-out days, as the paper counts it ("the training and test
+/// split was reversed to get test performance for all objects": its figures are
+/// multiples of 1/48): from the summaries of a day 1 → 2 run (`forward`, tested on day
+/// 2) and a day 2 → 1 run (`reversed`, tested on day 1), each object's approaches of
+/// both test days and how many were detected, at each model's own threshold
+/// (`model_threshold`) and at 0.717 (`paper_threshold`).
+///
+/// Returns `{"per_object": {object: {"n", "detected", "tpr", "tpr_forward",
+/// "tpr_reversed", "detected_at_paper_threshold", "tpr_at_paper_threshold"}},
+/// "objects", "objects_at_95"}`, the last the objects whose `tpr` is at least 95 %.
+///
+/// # Errors
+/// A report without `per_object`, an object with no approach or a `tpr` outside
+/// `[0, 1]`, or an object one summary has and the other lacks.
+pub fn both_days(
+    forward: &serde_json::Value,
+    reversed: &serde_json::Value,
+) -> Result<serde_json::Value> {
+    // detected and all approaches of each object in one report
+    let counts = |run: &serde_json::Value, report: &str| -> Result<BTreeMap<String, (u64, u64)>> {
+        let objects = run[report]["per_object"]
+            .as_object()
+            .with_context(|| format!("{} has no {report}.per_object", run["run"]))?;
+        let mut out = BTreeMap::new();
+        for (key, o) in objects {
+            let n = o["n"].as_u64().filter(|&n| n > 0);
+            let tpr = o["tpr"].as_f64().filter(|t| (0.0..=1.0).contains(t));
+            let (Some(n), Some(tpr)) = (n, tpr) else {
+                bail!(
+                    "{report}.per_object.{key}: n {} and tpr {} are not a count and a rate",
+                    o["n"],
+                    o["tpr"]
+                );
+            };
+            out.insert(key.clone(), ((tpr * n as f64).round() as u64, n));
+        }
+        Ok(out)
+    };
+    let (fa, ra) = (
+        counts(forward, "model_threshold")?,
+        counts(reversed, "model_threshold")?,
+    );
+    let (fp, rp) = (
+        counts(forward, "paper_threshold")?,
+        counts(reversed, "paper_threshold")?,
+    );
+    if let Some(k) = fa
+        .keys()
+        .find(|k| !ra.contains_key(*k))
+        .or(ra.keys().find(|k| !fa.contains_key(*k)))
+    {
+        bail!("object {k} is tested on one day only");
+    }
+    let rate = |h: u64, n: u64| h as f64 / n as f64;
+    let mut per_object = serde_json::Map::new();
+    let mut at_95 = 0;
+    for (key, &(hf, nf)) in &fa {
+        let (hr, nr) = ra[key];
+        let paper = fp.get(key).zip(rp.get(key)).map(|(a, b)| a.0 + b.0);
+        let (n, detected) = (nf + nr, hf + hr);
+        if rate(detected, n) >= 0.95 {
+            at_95 += 1;
+        }
+        per_object.insert(
+            key.clone(),
+            serde_json::json!({
+                "n": n,
+                "detected": detected,
+                "tpr": rate(detected, n),
+                "tpr_forward": rate(hf, nf),
+                "tpr_reversed": rate(hr, nr),
+                "detected_at_paper_threshold": paper,
+                "tpr_at_paper_threshold": paper.map(|h| rate(h, n)),
+            }),
+        );
+    }
+    Ok(serde_json::json!({
+        "forward": forward["run"],
+        "reversed": reversed["run"],
+        "per_object": per_object,
+        "objects": fa.len(),
+        "objects_at_95": at_95,
+    }))
+}
+
 /// The nearest own link of a simulated recording, m: lsw-sim's manifest note
 /// `nearest own link X m` (absent from real recordings).
 fn nearest_own_link(rec: &aurasense_cli::data::Rec) -> Option<f64> {
