@@ -164,22 +164,14 @@ const SESSION_5_DAY_1: &[&str] = &["--session", "5", "--trials", "0", "--days", 
 const SESSION_6_DAY_1: &[&str] = &["--session", "6", "--days", "1", "--hand-speed", "0.1,0.2"];
 /// As many slow approaches again, of an eighth session on day 1.
 const SESSION_7_DAY_1: &[&str] = &["--session", "7", "--days", "1", "--hand-speed", "0.1,0.2"];
-/// Sessions 1 to 6 on both days (the simulator's default `--days 2`), for the reversed
-/// split: day 1 of each is the same recordings as its day-1 dataset above (a day's
-/// recordings do not depend on how many days are simulated), day 2 is new.
-const SESSION_1_BOTH_DAYS: &[&str] = &["--session", "1", "--trials", "0"];
-/// Session 2 on both days.
-const SESSION_2_BOTH_DAYS: &[&str] = &["--session", "2"];
-/// Session 3 on both days.
-const SESSION_3_BOTH_DAYS: &[&str] = &["--session", "3"];
-/// Session 4 on both days.
-const SESSION_4_BOTH_DAYS: &[&str] = &["--session", "4", "--trials", "0"];
-/// Session 5 on both days.
-const SESSION_5_BOTH_DAYS: &[&str] = &["--session", "5", "--trials", "0"];
-/// Session 6 on both days.
-const SESSION_6_BOTH_DAYS: &[&str] = &["--session", "6", "--hand-speed", "0.1,0.2"];
+/// The suffix of a dataset key that names the day-1 session of the key without it
+/// simulated on both days (its flags without `--days 1`, in its folder with the same
+/// suffix), for the reversed split: its day 1 is the same recordings as the day-1
+/// dataset's (a day's recordings do not depend on how many days are simulated), its
+/// day 2 is new.
+const BOTH_DAYS: &str = "-both-days";
 
-const DATA: [Data; 22] = [
+const DATA: [Data; 13] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -288,80 +280,6 @@ const DATA: [Data; 22] = [
         scenario: "field-moving-arm",
         trials: Some(true),
         flags: SESSION_7_DAY_1,
-        negatives: Some("0"),
-    },
-    // Sessions 1 to 6 again on both days, for a reversed split of the slow-approach
-    // runs (their day 2 for training; day 1 is the same recordings as above).
-    Data {
-        key: "moving-negatives-both-days",
-        dir: "data-moving-negatives-both-days",
-        scenario: "field-moving-arm",
-        trials: None,
-        flags: SESSION_1_BOTH_DAYS,
-        negatives: Some("288"),
-    },
-    Data {
-        key: "static-negatives-both-days",
-        dir: "data-static-negatives-both-days",
-        scenario: "field-moving-arm-static-object",
-        trials: None,
-        flags: SESSION_1_BOTH_DAYS,
-        negatives: Some("60"),
-    },
-    Data {
-        key: "moving-positives-both-days",
-        dir: "data-moving-positives-both-days",
-        scenario: "field-moving-arm",
-        trials: Some(true),
-        flags: SESSION_2_BOTH_DAYS,
-        negatives: Some("0"),
-    },
-    Data {
-        key: "static-positives-both-days",
-        dir: "data-static-positives-both-days",
-        scenario: "field-moving-arm-static-object",
-        trials: Some(false),
-        flags: SESSION_2_BOTH_DAYS,
-        negatives: Some("0"),
-    },
-    Data {
-        key: "moving-positives-3-both-days",
-        dir: "data-moving-positives-3-both-days",
-        scenario: "field-moving-arm",
-        trials: Some(true),
-        flags: SESSION_3_BOTH_DAYS,
-        negatives: Some("0"),
-    },
-    Data {
-        key: "static-positives-3-both-days",
-        dir: "data-static-positives-3-both-days",
-        scenario: "field-moving-arm-static-object",
-        trials: Some(false),
-        flags: SESSION_3_BOTH_DAYS,
-        negatives: Some("0"),
-    },
-    Data {
-        key: "static-negatives-4-both-days",
-        dir: "data-static-negatives-4-both-days",
-        scenario: "field-moving-arm-static-object",
-        trials: None,
-        flags: SESSION_4_BOTH_DAYS,
-        negatives: Some("480"),
-    },
-    Data {
-        key: "moving-negatives-5-both-days",
-        dir: "data-moving-negatives-5-both-days",
-        scenario: "field-moving-arm",
-        trials: None,
-        flags: SESSION_5_BOTH_DAYS,
-        negatives: Some("576"),
-    },
-    Data {
-        key: "moving-slow-6-both-days",
-        dir: "data-moving-slow-6-both-days",
-        scenario: "field-moving-arm",
-        trials: Some(true),
-        flags: SESSION_6_BOTH_DAYS,
         negatives: Some("0"),
     },
     Data {
@@ -802,8 +720,13 @@ fn both_days_table(out: &Path, forward: &str, reversed: &str) -> Result<Option<s
     Ok(Some(t))
 }
 
-fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
-    let dir = o.out.join(d.dir);
+/// Simulates `d` (with `both_days`, on both days: its flags without `--days`).
+fn simulate(o: &Opts, d: &Data, both_days: bool) -> Result<PathBuf> {
+    let dir = if both_days {
+        o.out.join(format!("{}{BOTH_DAYS}", d.dir))
+    } else {
+        o.out.join(d.dir)
+    };
     if o.reuse && dir.join("manifest.json").is_file() {
         eprintln!("reusing {}", dir.display());
         return Ok(dir);
@@ -822,7 +745,14 @@ fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
         let k = if moving { o.trials } else { o.static_trials };
         args.extend(["--trials".into(), k.to_string()]);
     }
-    args.extend(d.flags.iter().map(|x| x.to_string()));
+    let mut flags = d.flags.iter();
+    while let Some(f) = flags.next() {
+        if both_days && *f == "--days" {
+            flags.next(); // and its value
+            continue;
+        }
+        args.push(f.to_string());
+    }
     if let Some(n) = d.negatives {
         args.extend(["--negatives".into(), n.into()]);
     }
@@ -830,23 +760,24 @@ fn simulate(o: &Opts, d: &Data) -> Result<PathBuf> {
     Ok(dir)
 }
 
-/// The folders of `keys`, simulating each once.
-fn datasets(
-    o: &Opts,
-    made: &mut BTreeMap<&'static str, PathBuf>,
-    keys: &[&str],
-) -> Result<Vec<PathBuf>> {
+/// The folders of `keys` (a key ending in [`BOTH_DAYS`]: its day-1 session on both
+/// days), simulating each once.
+fn datasets(o: &Opts, made: &mut BTreeMap<String, PathBuf>, keys: &[&str]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
-    for k in keys {
+    for &k in keys {
+        let (key, both_days) = k.strip_suffix(BOTH_DAYS).map_or((k, false), |b| (b, true));
         let d = DATA
             .iter()
-            .find(|d| d.key == *k)
+            .find(|d| d.key == key)
             .with_context(|| format!("no dataset {k}"))?;
-        if !made.contains_key(d.key) {
-            let dir = simulate(o, d)?;
-            made.insert(d.key, dir);
+        if both_days && !d.flags.contains(&"--days") {
+            bail!("dataset {k}: {key} is simulated on both days already");
         }
-        out.push(made[d.key].clone());
+        if !made.contains_key(k) {
+            let dir = simulate(o, d, both_days)?;
+            made.insert(k.to_string(), dir);
+        }
+        out.push(made[k].clone());
     }
     Ok(out)
 }
