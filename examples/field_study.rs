@@ -687,7 +687,7 @@ fn both_days_table(out: &Path, forward: &str, reversed: &str) -> Result<Option<s
         if !f.is_file() {
             return Ok(None);
         }
-        let text = std::fs::read_to_string(&f).with_context(|| format!("{}", f.display()))?;
+        let text = aurasense_cli::util::read_small(&f)?;
         Ok(Some(
             serde_json::from_str(&text).with_context(|| format!("{}", f.display()))?,
         ))
