@@ -281,6 +281,39 @@ fn a_session_adds_obstacle_free_runs_and_bad_counts_are_refused() {
         serde_json::json!([1.0, 1.0])
     );
 
+    // Two objects named out of the paper's order: two approaches a day of each, in
+    // the paper's order (sound absorber is its 8th object, paper towels its 15th), and
+    // the options say which.
+    let weak = dir.join("weak");
+    let flags = "--scenario field-moving-arm --seed 3 --trials 2 --negatives 0 --days 1";
+    let mut args: Vec<&str> = flags.split(' ').collect();
+    args.extend(["--objects", "paper-towels,sound-absorber"]);
+    let o = simulate(&weak, &args);
+    ok(&o);
+    let ds = lsw_hw::Dataset::open(&weak).expect("a valid dataset");
+    let objects: Vec<&str> = ds
+        .recordings()
+        .iter()
+        .map(|m| m.object.as_deref().unwrap_or("none"))
+        .collect();
+    assert_eq!(
+        objects,
+        [
+            "sound-absorber",
+            "sound-absorber",
+            "paper-towels",
+            "paper-towels"
+        ]
+    );
+    let sim: Value =
+        serde_json::from_str(&std::fs::read_to_string(weak.join("simulation.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        sim["options"]["objects"],
+        serde_json::json!(["paper-towels", "sound-absorber"])
+    );
+    assert!(ds.recordings().iter().all(|m| m.speed_m_s.is_some()));
+
     // Zero trials outside a field study, a session past the bound, nothing at all,
     // hand speeds out of order, unbounded, or for a scenario without a hand.
     for (extra, needle) in [
@@ -318,6 +351,23 @@ fn a_session_adds_obstacle_free_runs_and_bad_counts_are_refused() {
         (
             &["--scenario", "angle-sweep", "--hand-speed", "0.1,0.2"][..],
             "--hand-speed: only field-static-arm and field-moving-arm",
+        ),
+        (
+            &["--scenario", "field-moving-arm", "--objects", "wooden-rod"][..],
+            "unknown object `wooden-rod`",
+        ),
+        (
+            &["--scenario", "field-static-arm", "--objects", "stick,stick"][..],
+            "`stick` is named twice",
+        ),
+        (
+            &[
+                "--scenario",
+                "field-moving-arm-static-object",
+                "--objects",
+                "stick",
+            ][..],
+            "only field-static-arm and field-moving-arm approach",
         ),
     ] {
         let bad = dir.join("bad");

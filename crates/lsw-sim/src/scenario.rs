@@ -139,6 +139,13 @@ pub struct ScenarioOptions {
     /// (or fast) approaches for a training day.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hand_peak_m_s: Option<[f64; 2]>,
+    /// The field-study objects `field-static-arm` and `field-moving-arm` approach
+    /// (default: all 24, [`catalogue::field_objects`]). Each named object gets `trials`
+    /// approaches a day, in the paper's order whatever the order given; the default
+    /// negatives scale with the approaches. Use it to record a session of the weakest
+    /// reflectors for a training day. Names must be field-study objects, each once.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objects: Option<Vec<String>>,
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -156,6 +163,7 @@ impl Default for ScenarioOptions {
             duration_s: None,
             session: 0,
             hand_peak_m_s: None,
+            objects: None,
         }
     }
 }
@@ -386,6 +394,36 @@ pub fn stick_approach(
     DistanceTrack::new(hold_at_contact(vec![approach], t1, hold_s))
 }
 
+/// The field-study objects to approach: all 24, or those of `names` in the paper's order.
+fn field_objects(names: Option<&[String]>) -> Result<Vec<&'static str>> {
+    let all: Vec<&'static str> = catalogue::field_objects().map(|o| o.name).collect();
+    let Some(names) = names else {
+        return Ok(all);
+    };
+    if names.is_empty() {
+        return Err(SimError::invalid("objects", 0.0, "at least one object"));
+    }
+    for (i, n) in names.iter().enumerate() {
+        if !all.contains(&n.as_str()) {
+            return Err(SimError::UnknownObject {
+                name: n.clone(),
+                valid: all.join(", "),
+            });
+        }
+        if names[..i].contains(n) {
+            return Err(SimError::invalid(
+                "objects",
+                names.len() as f64,
+                format!("`{n}` is named twice"),
+            ));
+        }
+    }
+    Ok(all
+        .into_iter()
+        .filter(|o| names.iter().any(|n| n == o))
+        .collect())
+}
+
 /// The specs of every recording of `scenario`.
 ///
 /// `seed` draws the trial-to-trial randomness of the specs (angles, speeds, poses,
@@ -418,6 +456,18 @@ pub fn scenario_trials(
             "trials",
             0.0,
             "at least one trial (zero only in the field studies, for negatives alone)",
+        ));
+    }
+    if opt.objects.is_some()
+        && !matches!(
+            scenario,
+            Scenario::FieldStaticArm | Scenario::FieldMovingArm
+        )
+    {
+        return Err(SimError::invalid(
+            "objects",
+            opt.objects.as_ref().map_or(0, Vec::len) as f64,
+            "only field-static-arm and field-moving-arm approach the field-study objects",
         ));
     }
     if let Some(d) = opt.days {
@@ -557,7 +607,7 @@ pub fn scenario_trials(
             let moving = scenario == Scenario::FieldMovingArm;
             let per_object = opt.trials.unwrap_or(24);
             let days = opt.days.unwrap_or(2);
-            let objects: Vec<&str> = catalogue::field_objects().map(|o| o.name).collect();
+            let objects = field_objects(opt.objects.as_deref())?;
             let negatives = opt
                 .negatives_per_day
                 .unwrap_or(((objects.len() * per_object) / 8).max(2));

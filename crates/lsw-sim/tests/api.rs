@@ -478,3 +478,89 @@ fn a_bad_hand_speed_range_is_an_error() {
         );
     }
 }
+
+fn field_objects_session(objects: Option<Vec<String>>) -> lsw_sim::Result<Vec<TrialSpec>> {
+    let opt = ScenarioOptions {
+        trials: Some(3),
+        days: Some(2),
+        negatives_per_day: Some(1),
+        objects,
+        ..ScenarioOptions::default()
+    };
+    scenario_trials(&SimConfig::default(), Scenario::FieldStaticArm, 5, &opt)
+}
+
+fn names(v: &[&str]) -> Option<Vec<String>> {
+    Some(v.iter().map(|s| s.to_string()).collect())
+}
+
+#[test]
+fn naming_all_objects_in_any_order_changes_nothing() {
+    let all: Vec<&str> = lsw_sim::catalogue::field_objects()
+        .map(|o| o.name)
+        .collect();
+    let mut reversed = all.clone();
+    reversed.reverse();
+    let default = field_objects_session(None).unwrap();
+    assert_eq!(default.len(), 2 * (24 * 3 + 1));
+    assert_eq!(field_objects_session(names(&reversed)).unwrap(), default);
+}
+
+#[test]
+fn named_objects_alone_are_approached_in_the_papers_order() {
+    let got = field_objects_session(names(&["rope-bundle", "stick"])).unwrap();
+    let objects: Vec<Option<&str>> = got
+        .iter()
+        .map(|t| t.obstacle.as_ref().map(|o| o.object.as_str()))
+        .collect();
+    let per_day = [
+        [Some("stick"); 3].as_slice(),
+        &[Some("rope-bundle"); 3],
+        &[None],
+    ]
+    .concat();
+    assert_eq!(objects, [per_day.clone(), per_day].concat());
+    assert_eq!(got.iter().filter(|t| t.day == 2).count(), 7);
+}
+
+#[test]
+fn bad_object_lists_are_errors() {
+    let r = field_objects_session(names(&["stick", "wooden-rod"]));
+    assert!(
+        matches!(&r, Err(SimError::UnknownObject { name, .. }) if name == "wooden-rod"),
+        "{r:?}"
+    );
+    for bad in [names(&[]), names(&["stick", "paper-towels", "stick"])] {
+        let r = field_objects_session(bad.clone());
+        assert!(
+            matches!(
+                r,
+                Err(SimError::InvalidParameter {
+                    name: "objects",
+                    ..
+                })
+            ),
+            "{bad:?}: {r:?}"
+        );
+    }
+    let opt = ScenarioOptions {
+        objects: names(&["stick"]),
+        ..ScenarioOptions::default()
+    };
+    let r = scenario_trials(
+        &SimConfig::default(),
+        Scenario::FieldMovingArmStaticObject,
+        1,
+        &opt,
+    );
+    assert!(
+        matches!(
+            r,
+            Err(SimError::InvalidParameter {
+                name: "objects",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+}

@@ -3,8 +3,8 @@
 //!
 //! ```text
 //! aurasense simulate --scenario NAME --seed N --out DIR [--trials K] [--days D]
-//!     [--negatives N] [--session S] [--hand-speed LO,HI] [--carrier HZ] [--duration S]
-//!     [--config FILE.toml] [--no-progress] [--threads N]
+//!     [--negatives N] [--session S] [--hand-speed LO,HI] [--objects NAME,...]
+//!     [--carrier HZ] [--duration S] [--config FILE.toml] [--no-progress] [--threads N]
 //! ```
 //!
 //! `--session S` (default 0) records another session of the same seed: the same rig on
@@ -14,7 +14,10 @@
 //! of the seed's dataset. `--hand-speed LO,HI` (m/s, default `0.1,0.45`) sets the range
 //! of the hand's peak approach speed in `field-static-arm` and `field-moving-arm`, e.g.
 //! `--session 6 --days 1 --negatives 0 --hand-speed 0.1,0.2` records a session of the
-//! slowest approaches the 3 s recordings hold.
+//! slowest approaches the 3 s recordings hold. `--objects NAME,...` approaches only the
+//! field-study objects named (each `--trials` times a day), e.g. `--session 8 --days 1
+//! --negatives 0 --trials 72 --objects sound-absorber,stick,paper-towels,rope-bundle`
+//! records a session of the weakest reflectors for a training day.
 //!
 //! The behaviour of the former `examples/simulate.rs`, on lsw-sim: the scenario's trial
 //! specs ([`lsw_sim::scenario_trials`]) are simulated ([`lsw_sim::Simulator`]) and
@@ -139,6 +142,13 @@ pub struct Args {
     /// 0.01 <= LO <= HI <= 5.
     #[arg(long, value_name = "LO,HI", value_parser = parse_speed_range)]
     pub hand_speed: Option<[f64; 2]>,
+
+    /// The field-study objects field-static-arm and field-moving-arm approach, as
+    /// NAME,NAME... (default: all 24): `--trials` approaches a day of each, in the
+    /// paper's order. Each must be a field-study object of lsw-sim's catalogue
+    /// (e.g. paper-towels, sound-absorber), named once.
+    #[arg(long, value_name = "NAME,...", value_delimiter = ',')]
+    pub objects: Option<Vec<String>>,
 
     /// Carrier frequency, Hz (default 20000 on the aluminium pipe: rod-retreat,
     /// hand-touch, detached-control; the config's carrier_hz, 19000, elsewhere). Must
@@ -355,6 +365,7 @@ fn options(args: &Args) -> Result<ScenarioOptions> {
         duration_s: args.duration,
         session,
         hand_peak_m_s: args.hand_speed,
+        objects: args.objects.clone(),
         ..ScenarioOptions::default()
     })
 }
