@@ -21,7 +21,10 @@
 //! 576`), and a seventh of slow approaches alone (`--session 6 --days 1 --negatives 0
 //! --hand-speed 0.1,0.2`: 576, each hand peaking at 10 to 20 cm/s, or faster where the
 //! approach must start 0.15 s into the recording), and an eighth of as many slow
-//! approaches again (`--session 7`, the same flags); for the reversed split of the
+//! approaches again (`--session 7`, the same flags), and a ninth of the four weakest
+//! reflectors alone (`--session 8 --days 1 --negatives 0 --trials 72 --objects
+//! sound-absorber,paper-towels,stick,rope-bundle`: 288, the lowest echo factors of
+//! lsw-sim's catalogue); for the reversed split of the
 //! slow-approach runs it simulates sessions 1 to 6 again on both days (the same flags
 //! without `--days 1`: day 1 is the same recordings again, day 2 is new). It then
 //! trains on the training day and evaluates on the held-out day through the streaming
@@ -65,6 +68,7 @@
 //! | `four-channel-slow-approaches-200-context-0.6-reversed` | as `four-channel-slow-approaches-200-context-0.6` | the same sessions, day 2 of each (sessions 1 to 6 simulated on both days) | train day 2, test day 1 |
 //! | `four-channel-slow-approaches-200-context-0.6-reversed-guard` | its model with the guard of `four-channel-slow-approaches-200-guard`, chosen on day 2 | the same | day 2 → day 1 |
 //! | `four-channel-slow-approaches-200-context-0.6-seed-2-reversed`, `-seed-2-reversed-guard` | the same two with training seed `--seed` + 1 | the same | day 2 → day 1 |
+//! | `four-channel-weak-reflectors-200-context-0.6`, `-guard` | as `four-channel-slow-approaches-200-context-0.6` and its `-guard` run | the same, with the ninth session's 288 approaches of the weakest reflectors | day 1 → day 2 |
 //! | `static-arm` | as `four-channel` | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-arm` | RBF SVM on 0.3 s windows (`train --classifier svm`) | `field-static-arm` | day 1 → day 2 |
 //! | `svm-static-object` | the same | `field-moving-arm-static-object` | day 1 → day 2 |
@@ -164,6 +168,20 @@ const SESSION_5_DAY_1: &[&str] = &["--session", "5", "--trials", "0", "--days", 
 const SESSION_6_DAY_1: &[&str] = &["--session", "6", "--days", "1", "--hand-speed", "0.1,0.2"];
 /// As many slow approaches again, of an eighth session on day 1.
 const SESSION_7_DAY_1: &[&str] = &["--session", "7", "--days", "1", "--hand-speed", "0.1,0.2"];
+/// Approaches of the four weakest reflectors alone (the lowest echo factors of
+/// lsw-sim's catalogue, reflectivity times size: sound absorber 0.38, paper towels 0.44,
+/// stick 0.47, rope bundle 0.49; the next is the human hand at 0.69), three sessions'
+/// worth (72 a day each), of a ninth session on day 1.
+const SESSION_8_DAY_1: &[&str] = &[
+    "--session",
+    "8",
+    "--days",
+    "1",
+    "--trials",
+    "72",
+    "--objects",
+    "sound-absorber,paper-towels,stick,rope-bundle",
+];
 /// The suffix of a dataset key that names the day-1 session of the key without it
 /// simulated on both days (its flags without `--days 1`, in its folder with the same
 /// suffix), for the reversed split: its day 1 is the same recordings as the day-1
@@ -171,7 +189,7 @@ const SESSION_7_DAY_1: &[&str] = &["--session", "7", "--days", "1", "--hand-spee
 /// day 2 is new.
 const BOTH_DAYS: &str = "-both-days";
 
-const DATA: [Data; 13] = [
+const DATA: [Data; 14] = [
     Data {
         key: "moving",
         dir: "data-moving",
@@ -282,6 +300,16 @@ const DATA: [Data; 13] = [
         flags: SESSION_7_DAY_1,
         negatives: Some("0"),
     },
+    // Session 8: 72 approaches of each of the four weakest reflectors on day 1, with
+    // no obstacle-free run.
+    Data {
+        key: "moving-weak-8",
+        dir: "data-moving-weak-8",
+        scenario: "field-moving-arm",
+        trials: None,
+        flags: SESSION_8_DAY_1,
+        negatives: Some("0"),
+    },
     Data {
         key: "static-arm",
         dir: "data-static-arm",
@@ -355,6 +383,10 @@ const SESSION_6: &[&str] = &["moving-slow-6"];
 const SESSION_7: &[&str] = &["moving-slow-7"];
 /// [`BALANCED_MOTION`] with a seventh session of slow approaches.
 const SLOW_APPROACHES: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6];
+/// The ninth session's approaches of the weakest reflectors.
+const SESSION_8: &[&str] = &["moving-weak-8"];
+/// [`SLOW_APPROACHES`] with a ninth session of the weakest reflectors' approaches.
+const WEAK_REFLECTORS: &[&[&str]] = &[BALANCED_MOTION_DATA, SESSION_6, SESSION_8];
 /// [`SLOW_APPROACHES`] on both days, for the reversed split: the same sessions, in
 /// the same order, with sessions 1 to 6 simulated on both days.
 const SLOW_APPROACHES_BOTH_DAYS: &[&[&str]] = &[&[
@@ -453,7 +485,7 @@ const fn reversed(r: Run) -> Run {
 }
 
 /// The runs, in this order (see the module docs).
-const RUNS: [Run; 44] = [
+const RUNS: [Run; 46] = [
     day1("four-channel", &[], &[MOVING], MOVING),
     reversed(day1("four-channel-reversed", &[], &[MOVING], MOVING)),
     day1("paper-inputs", &[&["--paper-inputs"]], &[MOVING], MOVING),
@@ -646,6 +678,19 @@ const RUNS: [Run; 44] = [
         "four-channel-slow-approaches-200-context-0.6-seed-2-reversed",
         None,
     )),
+    // `four-channel-slow-approaches-200-context-0.6` with more approaches of the
+    // weakest reflectors on day 1, and its guard
+    day1(
+        "four-channel-weak-reflectors-200-context-0.6",
+        &[LONGEST, CONTEXT_06],
+        WEAK_REFLECTORS,
+        MOVING,
+    ),
+    guard_of(
+        "four-channel-weak-reflectors-200-context-0.6-guard",
+        "four-channel-weak-reflectors-200-context-0.6",
+        None,
+    ),
     day1("static-arm", &[], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-arm", &[SVM], &[STATIC_ARM], STATIC_ARM),
     day1("svm-static-object", &[SVM], &[&["static"]], &["static"]),
