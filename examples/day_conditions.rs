@@ -32,6 +32,8 @@ use aurasense_cli::data;
 use lsw_dsp::envelope::{self, AnalyticMode, EnvelopeConfig};
 use lsw_dsp::spectra::{welch, WelchConfig};
 
+/// The command line.
+const USAGE: &str = "usage: day_conditions DATASET [DATASET...] [--band LO,HI]";
 /// Seconds left out at the start (the band-pass start-up).
 const SKIP_S: f64 = 0.05;
 /// Rate the envelope and phase are averaged to, Hz.
@@ -64,17 +66,21 @@ fn run() -> Result<()> {
     let mut band = (5.0, 40.0);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
+        if a == "--help" || a == "-h" {
+            println!("{USAGE}");
+            return Ok(());
+        }
         if a == "--band" {
             let v = args.next().context("--band needs LO,HI")?;
             band = parse_band(&v)?;
         } else if a.starts_with("--") {
-            bail!("usage: day_conditions DATASET [DATASET...] [--band LO,HI]");
+            bail!("{USAGE}");
         } else {
             dirs.push(PathBuf::from(a));
         }
     }
     if dirs.is_empty() {
-        bail!("usage: day_conditions DATASET [DATASET...] [--band LO,HI]");
+        bail!("{USAGE}");
     }
     println!(
         "| dataset | day | arm | recordings | carrier (dBFS) | envelope {}-{} Hz (relative RMS) | phase {}-{} Hz (rad RMS) | recorder floor in that band (relative RMS) |",
