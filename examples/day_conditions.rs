@@ -28,7 +28,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use aurasense_cli::data;
+use aurasense_cli::{data, util};
 use lsw_dsp::envelope::{self, AnalyticMode, EnvelopeConfig};
 use lsw_dsp::spectra::{welch, WelchConfig};
 
@@ -87,9 +87,9 @@ fn run() -> Result<()> {
         band.0, band.1, band.0, band.1
     );
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let every_day = data::every_day();
     for dir in &dirs {
-        let all_days: Vec<u32> = (1..=30).collect();
-        let recs = data::recordings(std::slice::from_ref(dir), &all_days)?;
+        let recs = data::recordings(std::slice::from_ref(dir), &every_day)?;
         let mut groups: std::collections::BTreeMap<(u32, &str), Vec<Measures>> = Default::default();
         for r in recs.iter().filter(|r| r.meta.impact_time_s.is_none()) {
             let m = measure(r, band).with_context(|| r.meta.id.clone())?;
@@ -102,7 +102,10 @@ fn run() -> Result<()> {
             bail!("{}: no obstacle-free recording", dir.display());
         }
         for ((day, motion), ms) in &groups {
-            let med = |f: fn(&Measures) -> f64| median(ms.iter().map(f).collect());
+            // a group holds at least the recording that made it
+            let med = |f: fn(&Measures) -> f64| {
+                util::median(&ms.iter().map(f).collect::<Vec<_>>()).unwrap_or(f64::NAN)
+            };
             println!(
                 "| {} | {day} | {motion} | {} | {:.2} | {:.2e} | {:.2e} | {:.1e} |",
                 data::shown(dir),
@@ -124,16 +127,6 @@ fn parse_band(v: &str) -> Result<(f64, f64)> {
         bail!("--band {v}: need 0 < LO < HI < {}", LOW_RATE_HZ / 2.0);
     }
     Ok((lo, hi))
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// Band power of `x` (rate `fs`) over `[lo, hi]` Hz from its Welch PSD.

@@ -12,6 +12,8 @@ use lsw_runtime::offline::{self, RecordingRun};
 use lsw_runtime::{Model, OwnTrack, PipelineConfig};
 use lsw_sim::arm::SelfGeometry;
 
+use crate::cmd::simulate::MAX_DAYS;
+
 /// Scenario of the paper's static-object approaches with the arm moving.
 pub const STATIC_OBJECT_SCENARIO: &str = "field-moving-arm-static-object";
 /// Scenarios whose approaching objects move (hand-held): the moving-arm study with
@@ -284,10 +286,16 @@ pub fn par_map<T: Sync, U: Send>(
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Days(pub Vec<u32>);
 
+/// Every day number a dataset may hold, `1..=`[`MAX_DAYS`]: to read a dataset's
+/// recordings whatever their day.
+pub fn every_day() -> Vec<u32> {
+    (1..=MAX_DAYS).collect()
+}
+
 /// Parses `--days`-like lists: `1`, `1,2`.
 ///
 /// # Errors
-/// A value that is not an integer in `1..=30`.
+/// A value that is not an integer in `1..=`[`MAX_DAYS`] (30).
 pub fn parse_days(s: &str) -> Result<Days, String> {
     let mut v = Vec::new();
     for p in s.split(',') {
@@ -295,8 +303,8 @@ pub fn parse_days(s: &str) -> Result<Days, String> {
             .trim()
             .parse()
             .map_err(|_| format!("{p:?} is not a day number"))?;
-        if !(1..=30).contains(&d) {
-            return Err(format!("day {d} outside 1..=30"));
+        if !(1..=MAX_DAYS).contains(&d) {
+            return Err(format!("day {d} outside 1..={MAX_DAYS}"));
         }
         if !v.contains(&d) {
             v.push(d);

@@ -26,6 +26,18 @@ pub fn one_line(e: &anyhow::Error) -> String {
     }
 }
 
+/// Median of `x`, `None` when empty.
+pub fn median(x: &[f64]) -> Option<f64> {
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    }
+}
+
 /// `.NAME.TAG-PID` beside `path` (same folder, so a rename between them is atomic).
 pub fn sibling(path: &Path, tag: &str) -> PathBuf {
     let name = path

@@ -99,8 +99,8 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::wav_common::{
-    check_flag, check_png_path, draw_err, file_label, in_parallel, median, min_max, padded,
-    print_report, read_recording, write_png, Png,
+    check_flag, check_png_path, draw_err, file_label, in_parallel, min_max, padded, print_report,
+    read_recording, write_png, Png,
 };
 use crate::util;
 
@@ -400,7 +400,7 @@ pub fn run(args: Args) -> Result<()> {
         .filter(|(_, t)| **t <= args.skip + args.baseline)
         .map(|(v, _)| *v)
         .collect();
-    let baseline = median(&base).unwrap_or(values[0]);
+    let baseline = util::median(&base).unwrap_or(values[0]);
     if !(baseline.is_finite() && baseline > 0.0) {
         bail!(
             "{shown}: no carrier at {} Hz: the envelope's baseline is {baseline}",
@@ -612,7 +612,7 @@ fn measure_snr(psd: &Psd, fc: f64, bw: f64, guard: f64) -> Result<Snr> {
             noise.len()
         );
     }
-    let n0 = median(&noise).unwrap_or(0.0);
+    let n0 = util::median(&noise).unwrap_or(0.0);
     let carrier_power = carrier.iter().sum::<f64>() * df - n0 * carrier.len() as f64 * df;
     let noise_power = n0 * bw;
     let snr_db = (carrier_power > 0.0 && noise_power > 0.0)

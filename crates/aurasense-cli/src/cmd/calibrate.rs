@@ -65,8 +65,8 @@ use serde::Serialize;
 
 use super::analyze::ReportFlags;
 use super::wav_common::{
-    check_flag, check_png_path, draw_err, file_label, in_parallel, median, min_max, padded,
-    print_report, read_recording, write_png, Png,
+    check_flag, check_png_path, draw_err, file_label, in_parallel, min_max, padded, print_report,
+    read_recording, write_png, Png,
 };
 use crate::util;
 
@@ -340,7 +340,7 @@ pub fn run(args: Args) -> Result<()> {
         .map(|&k| (k, db(s_psd.values[k]) - db(n_psd.values[k])))
         .collect();
     let best = choice.response_to_noise_db;
-    let band_median = median(&snr.iter().map(|p| p.1).collect::<Vec<_>>()).unwrap_or(best);
+    let band_median = util::median(&snr.iter().map(|p| p.1).collect::<Vec<_>>()).unwrap_or(best);
     let pos = snr.iter().position(|p| p.0 == choice.bin).unwrap_or(0);
     let (mut a, mut b) = (pos, pos);
     while a > 0 && snr[a - 1].1 >= best - USABLE_DB {

@@ -265,8 +265,7 @@ fn check_outputs(a: &Args) -> Result<()> {
         inputs.extend(util::folder_files(d).into_iter().map(|f| ("--data", f)));
     }
     // every recording of the datasets (any day: the dataset is the input)
-    let all_days: Vec<u32> = (1..=30).collect();
-    if let Ok(recs) = data::recordings(&a.data, &all_days) {
+    if let Ok(recs) = data::recordings(&a.data, &data::every_day()) {
         inputs.extend(recs.into_iter().map(|r| ("a recording of --data", r.wav)));
     }
     let inputs: Vec<(&str, &Path)> = inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();

@@ -15,18 +15,6 @@ pub(crate) fn check_flag(flag: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     util::check_number(flag, v, lo, hi, "").map(|_| ())
 }
 
-/// Median of `x`, `None` when empty.
-pub(crate) fn median(x: &[f64]) -> Option<f64> {
-    let mut v = x.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(v[n / 2]),
-        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
-    }
-}
-
 /// Reads a mono WAV file of any rate: its samples and rate. Rejects a missing file, a
 /// file that is not a WAV, a header that claims more samples than the file holds, an
 /// empty and an all-silent recording, each with a message naming the file.
