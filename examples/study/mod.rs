@@ -460,8 +460,9 @@ struct Approach {
 /// object's all follow one path) and their detections at `threshold` in two tables:
 /// binned by the amplitude of the obstacle's standing wave at the end of the datapoint
 /// (`wave_pct`) and by the fringes the obstacle crosses in the datapoint (`fringes`:
-/// its closing speed; see [`wave_at_datapoint_end`]), each bin with its TPR, its means
-/// (`mean_wave` a fraction of the carrier) and its misses by object. Recordings without
+/// its closing speed; see [`wave_at_datapoint_end`]), each bin with its TPR, its upper
+/// edge (`upper`, in the bin's unit; `null` for the last), its means (`mean_wave` a
+/// fraction of the carrier) and its misses by object. Recordings without
 /// a simulator config are left out (both lists empty for a real rig's). `scope` follows
 /// "Moving-object approaches" in the tables' titles (e.g. " of the validation
 /// recordings"; empty for the evaluated days).
@@ -576,7 +577,7 @@ fn binned(
             names.join(", ")
         );
         out.push(serde_json::json!({
-            "bin": label(b), "approaches": bin.len(), "detected": hit,
+            "bin": label(b), "upper": edges.get(b), "approaches": bin.len(), "detected": hit,
             "mean_wave": wave, "mean_distance_m": d, "mean_fringes": fringes,
             "misses": misses,
         }));

@@ -127,6 +127,8 @@ fn eval_json_and_csvs_agree_with_each_other_and_the_protocol() {
         "confusion",
         "n_positive",
         "n_negative",
+        "n_static",
+        "n_moving",
     ] {
         assert!(j.get(key).is_some(), "missing {key}");
     }
@@ -156,6 +158,9 @@ fn eval_json_and_csvs_agree_with_each_other_and_the_protocol() {
         .filter(|r| !r["impact_time_s"].is_null())
         .count() as u64;
     assert_eq!(tp + fn_, approaches, "one datapoint per approach");
+    // every approach of this scenario is of the static object
+    assert_eq!(j["n_static"].as_u64(), Some(approaches));
+    assert_eq!(j["n_moving"].as_u64(), Some(0));
     let tpr = j["tpr_static"].as_f64().unwrap();
     assert!((tpr - tp as f64 / approaches as f64).abs() < 1e-12);
     assert!((j["tnr"].as_f64().unwrap() - tn as f64 / (tn + fp) as f64).abs() < 1e-12);

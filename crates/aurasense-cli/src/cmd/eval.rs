@@ -18,7 +18,8 @@
 //! `threshold_source` (`model`: chosen by `train` on its validation recordings;
 //! `knee`: the knee of this evaluation's ROC, the paper's way; `given`: `--threshold`),
 //! `per_object` (object → `{"tpr", "n"}`), `confusion` (`tp`, `fn`, `tn`, `fp` over
-//! datapoints), `n_positive`, `n_negative`. A rate without data is `null`.
+//! datapoints), `n_positive`, `n_negative`, `n_static` and `n_moving` (the approaches
+//! behind `tpr_static` and `tpr_moving`). A rate without data is `null`.
 //!
 //! An SVM model folder (`train --classifier svm`) is evaluated on the same datapoints,
 //! each scored by the SVM on its 0.3 s span (see [`super::svm`]); it has no window
@@ -495,6 +496,8 @@ impl Evaluation {
             "confusion": {"tp": tp, "fn": fn_, "tn": tn, "fp": fp},
             "n_positive": tp + fn_,
             "n_negative": tn + fp,
+            "n_static": sn,
+            "n_moving": mn,
         }))
     }
 
