@@ -35,7 +35,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use study::{aurasense, s};
+use study::{at_least, aurasense, least_count, s};
 
 /// The command line.
 const USAGE: &str = "usage: held_out_days --model MODEL_DIR [--days 2,3,4,5,6] [--out DIR] [--seed N] [--trials K] [--static-trials K] [--reuse]";
@@ -144,41 +144,6 @@ fn found_below(by_wave: &serde_json::Value, table: &str, edge: f64) -> (u64, u64
         }
     }
     hit
-}
-
-/// The least count `m` of `n` with `m / n >= rate` (`n + 1` if none).
-fn least_count(n: u64, rate: f64) -> u64 {
-    (0..=n)
-        .find(|&m| m as f64 / n as f64 >= rate)
-        .unwrap_or(n + 1)
-}
-
-/// `P(X >= m)` for `X ~ Binomial(n, p)`, summed in log space.
-fn at_least(n: u64, m: u64, p: f64) -> f64 {
-    if m == 0 {
-        return 1.0;
-    }
-    if m > n || p <= 0.0 {
-        return 0.0;
-    }
-    if p >= 1.0 {
-        return 1.0;
-    }
-    // ln k! for k = 0..=n
-    let mut ln_fact = vec![0.0_f64; n as usize + 1];
-    for k in 1..=n as usize {
-        ln_fact[k] = ln_fact[k - 1] + (k as f64).ln();
-    }
-    let nu = n as usize;
-    (m as usize..=nu)
-        .map(|j| {
-            (ln_fact[nu] - ln_fact[j] - ln_fact[nu - j]
-                + j as f64 * p.ln()
-                + (nu - j) as f64 * (1.0 - p).ln())
-            .exp()
-        })
-        .sum::<f64>()
-        .min(1.0)
 }
 
 fn run(o: Opts) -> Result<()> {

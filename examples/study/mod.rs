@@ -1,5 +1,6 @@
-//! Pieces the study examples (`quickstart`, `field_study`) share: the paper's tables,
-//! printing ours beside them, the CLI call with its echo, and score-trace plots.
+//! Pieces the study examples (`quickstart`, `field_study`, `held_out_days`) share: the
+//! paper's tables, printing ours beside them, the CLI call with its echo, score-trace
+//! plots, and the binomial chance of meeting a rate target.
 //!
 //! Each example includes this file with `mod study;`.
 
@@ -738,4 +739,40 @@ pub fn quickstart(o: &QuickstartOpts) -> Result<serde_json::Value> {
         t0.elapsed().as_secs_f64()
     );
     Ok(summary)
+}
+
+/// The least count `m` of `n` with `m / n >= rate` (`n + 1` if none): the fewest hits
+/// that meet a rate target.
+pub fn least_count(n: u64, rate: f64) -> u64 {
+    (0..=n)
+        .find(|&m| m as f64 / n as f64 >= rate)
+        .unwrap_or(n + 1)
+}
+
+/// `P(X >= m)` for `X ~ Binomial(n, p)`, summed in log space.
+pub fn at_least(n: u64, m: u64, p: f64) -> f64 {
+    if m == 0 {
+        return 1.0;
+    }
+    if m > n || p <= 0.0 {
+        return 0.0;
+    }
+    if p >= 1.0 {
+        return 1.0;
+    }
+    // ln k! for k = 0..=n
+    let mut ln_fact = vec![0.0_f64; n as usize + 1];
+    for k in 1..=n as usize {
+        ln_fact[k] = ln_fact[k - 1] + (k as f64).ln();
+    }
+    let nu = n as usize;
+    (m as usize..=nu)
+        .map(|j| {
+            (ln_fact[nu] - ln_fact[j] - ln_fact[nu - j]
+                + j as f64 * p.ln()
+                + (nu - j) as f64 * (1.0 - p).ln())
+            .exp()
+        })
+        .sum::<f64>()
+        .min(1.0)
 }
