@@ -12,7 +12,10 @@
 //!
 //! It simulates both datasets through `aurasense simulate` with `--days` the largest
 //! day asked for, into `--out` (default `target/held_out_days`; `--reuse` keeps
-//! folders that hold a `manifest.json`). A day's recordings do not depend on how many
+//! folders that hold a `manifest.json`, if they are of `--seed`). `--seed` is the
+//! simulated arm, and must be the one the model was trained on: it is checked against
+//! the `simulation.json` of the model's training datasets where they can be read (a
+//! warning where none can), and the model's training day must not be among `--days`. A day's recordings do not depend on how many
 //! days are simulated, so day 2 is the field study's test day itself. Per day it
 //! prints the field study's tables (`aurasense eval` through the command line), and
 //! then one summary row a day: the three rates of Table I, the false positives, the
@@ -128,6 +131,18 @@ fn simulate(o: &Opts, scenario: &str, trials: u32, days: u32, dir: &Path) -> Res
     aurasense(&args)
 }
 
+/// The seed `dir`'s `simulation.json` names (`None` where there is none: not a
+/// simulated dataset, or no such folder).
+fn seed_of(dir: &Path) -> Result<Option<u64>> {
+    let path = dir.join(lsw_sim::SIMULATION_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let v: serde_json::Value = serde_json::from_str(&aurasense_cli::util::read_small(&path)?)
+        .with_context(|| format!("{}: not JSON", path.display()))?;
+    Ok(v["seed"].as_u64())
+}
+
 /// The number `v` as f64 (NaN when it is not one).
 fn num(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
@@ -150,6 +165,39 @@ fn run(o: Opts) -> Result<()> {
     let Some(&last) = o.days.iter().max() else {
         bail!("--days: no day");
     };
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(o.model.join("report.json"))
+            .with_context(|| format!("{}: no report.json", o.model.display()))?,
+    )?;
+    let train_day: u32 = report["train_days"]
+        .as_array()
+        .and_then(|d| (d.len() == 1).then(|| d[0].as_u64()).flatten())
+        .and_then(|d| u32::try_from(d).ok())
+        .context("the model's report.json names no single training day")?;
+    // the model's arm: the simulated datasets it was trained on (their paths as given
+    // to `train`, where they can still be read)
+    let mut trained_on = std::collections::BTreeSet::new();
+    for d in report["datasets"].as_array().into_iter().flatten() {
+        if let Some(seed) = d
+            .as_str()
+            .map(|d| seed_of(Path::new(d)))
+            .transpose()?
+            .flatten()
+        {
+            trained_on.insert(seed);
+        }
+    }
+    if trained_on.is_empty() {
+        eprintln!("held_out_days: none of the model's training datasets can be read here, so its arm's seed is not checked");
+    } else if trained_on.iter().any(|&s| s != o.seed) {
+        bail!(
+            "the model was trained on datasets of seed(s) {trained_on:?}: another simulated arm than --seed {}",
+            o.seed
+        );
+    }
+    if o.days.contains(&train_day) {
+        bail!("--days holds the model's training day {train_day}");
+    }
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
     let moving = o.out.join(format!("data-moving-{last}"));
@@ -162,21 +210,19 @@ fn run(o: Opts) -> Result<()> {
         last,
         &fixed,
     )?;
+    // a reused folder must be of this seed, or its days are not the ones asked for
+    for dir in [&moving, &fixed] {
+        if seed_of(dir)? != Some(o.seed) {
+            bail!(
+                "{} was not simulated with --seed {} (leave out --reuse)",
+                dir.display(),
+                o.seed
+            );
+        }
+    }
     let cfg = aurasense_cli::data::sim_config(&moving)?
         .context("the simulated dataset has no simulator config")?;
     let sim = lsw_sim::Simulator::new(cfg, o.seed)?;
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(o.model.join("report.json"))
-            .with_context(|| format!("{}: no report.json", o.model.display()))?,
-    )?;
-    let train_day: u32 = report["train_days"]
-        .as_array()
-        .and_then(|d| (d.len() == 1).then(|| d[0].as_u64()).flatten())
-        .and_then(|d| u32::try_from(d).ok())
-        .context("the model's report.json names no single training day")?;
-    if o.days.contains(&train_day) {
-        bail!("--days holds the model's training day {train_day}");
-    }
     let base = sim.day_profile(train_day);
     let data = [moving.as_path(), fixed.as_path()];
     let mut rows = Vec::new();
