@@ -772,19 +772,11 @@ fn simulate(o: &Opts, d: &Data, both_days: bool) -> Result<PathBuf> {
     } else {
         o.out.join(d.dir)
     };
-    if o.reuse && dir.join("manifest.json").is_file() {
-        eprintln!("reusing {}", dir.display());
-        return Ok(dir);
-    }
     let mut args: Vec<String> = vec![
-        "simulate".into(),
         "--scenario".into(),
         d.scenario.into(),
         "--seed".into(),
         o.seed.to_string(),
-        "--out".into(),
-        s(&dir),
-        "--no-progress".into(),
     ];
     if let Some(moving) = d.trials {
         let k = if moving { o.trials } else { o.static_trials };
@@ -801,7 +793,7 @@ fn simulate(o: &Opts, d: &Data, both_days: bool) -> Result<PathBuf> {
     if let Some(n) = d.negatives {
         args.extend(["--negatives".into(), n.into()]);
     }
-    aurasense(&args)?;
+    study::simulate(&dir, o.reuse, &args)?;
     Ok(dir)
 }
 

@@ -38,7 +38,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use study::{at_least, aurasense, least_count, s};
+use study::{at_least, least_count, s};
 
 /// The command line.
 const USAGE: &str = "usage: held_out_days --model MODEL_DIR [--days 2,3,4,5,6] [--out DIR] [--seed N] [--trials K] [--static-trials K] [--reuse]";
@@ -107,12 +107,7 @@ fn main() -> ExitCode {
 
 /// Simulates `scenario` with `trials` on days `1..=days` into `dir` (or reuses it).
 fn simulate(o: &Opts, scenario: &str, trials: u32, days: u32, dir: &Path) -> Result<()> {
-    if o.reuse && dir.join("manifest.json").is_file() {
-        eprintln!("reusing {}", dir.display());
-        return Ok(());
-    }
     let args: Vec<String> = [
-        "simulate",
         "--scenario",
         scenario,
         "--seed",
@@ -121,26 +116,11 @@ fn simulate(o: &Opts, scenario: &str, trials: u32, days: u32, dir: &Path) -> Res
         &trials.to_string(),
         "--days",
         &days.to_string(),
-        "--out",
-        &s(dir),
-        "--no-progress",
     ]
     .iter()
     .map(|x| x.to_string())
     .collect();
-    aurasense(&args)
-}
-
-/// The seed `dir`'s `simulation.json` names (`None` where there is none: not a
-/// simulated dataset, or no such folder).
-fn seed_of(dir: &Path) -> Result<Option<u64>> {
-    let path = dir.join(lsw_sim::SIMULATION_FILE);
-    if !path.is_file() {
-        return Ok(None);
-    }
-    let v: serde_json::Value = serde_json::from_str(&aurasense_cli::util::read_small(&path)?)
-        .with_context(|| format!("{}: not JSON", path.display()))?;
-    Ok(v["seed"].as_u64())
+    study::simulate(dir, o.reuse, &args)
 }
 
 /// The number `v` as f64 (NaN when it is not one).
@@ -166,7 +146,7 @@ fn run(o: Opts) -> Result<()> {
         bail!("--days: no day");
     };
     let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(o.model.join("report.json"))
+        &aurasense_cli::util::read_small(&o.model.join("report.json"))
             .with_context(|| format!("{}: no report.json", o.model.display()))?,
     )?;
     let train_day: u32 = report["train_days"]
@@ -180,7 +160,7 @@ fn run(o: Opts) -> Result<()> {
     for d in report["datasets"].as_array().into_iter().flatten() {
         if let Some(seed) = d
             .as_str()
-            .map(|d| seed_of(Path::new(d)))
+            .map(|d| aurasense_cli::data::sim_seed(Path::new(d)))
             .transpose()?
             .flatten()
         {
@@ -212,7 +192,7 @@ fn run(o: Opts) -> Result<()> {
     )?;
     // a reused folder must be of this seed, or its days are not the ones asked for
     for dir in [&moving, &fixed] {
-        if seed_of(dir)? != Some(o.seed) {
+        if aurasense_cli::data::sim_seed(dir)? != Some(o.seed) {
             bail!(
                 "{} was not simulated with --seed {} (leave out --reuse)",
                 dir.display(),

@@ -103,6 +103,22 @@ pub fn aurasense(args: &[String]) -> Result<()> {
     run_args(std::iter::once("aurasense".to_string()).chain(args.iter().cloned()))
 }
 
+/// `aurasense simulate ARGS... --out DIR --no-progress`, or with `reuse` nothing
+/// (echoing "reusing DIR") where `dir` holds a dataset already (a `manifest.json`).
+///
+/// # Errors
+/// The subcommand's.
+pub fn simulate(dir: &Path, reuse: bool, args: &[String]) -> Result<()> {
+    if reuse && dir.join("manifest.json").is_file() {
+        eprintln!("reusing {}", dir.display());
+        return Ok(());
+    }
+    let mut all: Vec<String> = vec!["simulate".into()];
+    all.extend_from_slice(args);
+    all.extend(["--out".into(), s(dir), "--no-progress".into()]);
+    aurasense(&all)
+}
+
 /// Copies the model folder `from` (its files) to `to`, replacing it whole: into a
 /// temporary sibling first, then renamed.
 pub fn copy_model(from: &Path, to: &Path) -> Result<()> {

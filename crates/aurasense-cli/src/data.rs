@@ -123,6 +123,28 @@ pub fn recordings(dirs: &[PathBuf], days: &[u32]) -> Result<Vec<Rec>> {
 /// # Errors
 /// A `simulation.json` that cannot be read or holds no valid simulator config.
 pub fn sim_config(dir: &Path) -> Result<Option<lsw_sim::SimConfig>> {
+    let Some((path, v)) = simulation_json(dir)? else {
+        return Ok(None);
+    };
+    let cfg: lsw_sim::SimConfig = serde_json::from_value(v["config"].clone())
+        .with_context(|| format!("{}: its `config` is not a simulator config", path.display()))?;
+    cfg.validate()
+        .with_context(|| format!("{}: its `config`", path.display()))?;
+    Ok(Some(cfg))
+}
+
+/// The seed a simulated dataset was made with (`seed` of its `simulation.json`: the
+/// simulated arm); `None` for a dataset without one (a real rig's) or a file without a
+/// seed.
+///
+/// # Errors
+/// A `simulation.json` that cannot be read or is not JSON.
+pub fn sim_seed(dir: &Path) -> Result<Option<u64>> {
+    Ok(simulation_json(dir)?.and_then(|(_, v)| v["seed"].as_u64()))
+}
+
+/// The path and contents of `dir`'s `simulation.json`; `None` where there is none.
+fn simulation_json(dir: &Path) -> Result<Option<(PathBuf, serde_json::Value)>> {
     let path = dir.join(lsw_sim::SIMULATION_FILE);
     if !path.is_file() {
         return Ok(None);
@@ -130,11 +152,7 @@ pub fn sim_config(dir: &Path) -> Result<Option<lsw_sim::SimConfig>> {
     let text = crate::util::read_small(&path)?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-    let cfg: lsw_sim::SimConfig = serde_json::from_value(v["config"].clone())
-        .with_context(|| format!("{}: its `config` is not a simulator config", path.display()))?;
-    cfg.validate()
-        .with_context(|| format!("{}: its `config`", path.display()))?;
-    Ok(Some(cfg))
+    Ok(Some((path, v)))
 }
 
 /// The simulated arm's self geometry from a dataset's `simulation.json` (its

@@ -206,6 +206,15 @@ fn simulate_writes_a_dataset_that_lsw_hw_opens() {
     assert_eq!(sim["seed"], 3);
     assert_eq!(sim["options"]["trials"], 1);
     assert_eq!(sim["config"]["carrier_hz"], 19_000.0);
+    // The library reads the same file: the seed, and the config it was made with.
+    assert_eq!(aurasense_cli::data::sim_seed(&out).unwrap(), Some(3));
+    let cfg = aurasense_cli::data::sim_config(&out).unwrap().unwrap();
+    assert_eq!(cfg.carrier_hz, 19_000.0);
+    assert_eq!(
+        aurasense_cli::data::sim_seed(&dir).unwrap(),
+        None,
+        "no dataset there"
+    );
     // Nothing but the dataset is left beside it.
     let names: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
